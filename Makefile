@@ -1,0 +1,50 @@
+# deepbuilder -- every entry point a user or CI needs. `make help` lists them.
+SHELL := /bin/bash
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.setup-stamp
+NATIVE := $(wildcard native/bitrrt/*)
+PYTEST_ARGS ?=
+
+.PHONY: help setup up down test lint openapi openapi-check bench clean
+
+help:
+	@echo "make up       set up (if needed) and start every service on its embedded defaults (Ctrl-C or 'make down' stops)"
+	@echo "make test     set up (if needed) and run the test suite"
+	@echo "make lint     ruff and mypy over the code"
+	@echo "make openapi  write openapi/<service>.json from the apps"
+	@echo "make bench    run the benchmark scripts under bench/"
+	@echo "make setup    create .venv (torch==2.13.0 first), install pinned deps, build the BiTRRT extension"
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml scripts/setup.sh $(NATIVE)
+	bash scripts/setup.sh $(VENV)
+	@touch $(STAMP)
+
+up: setup
+	@bash scripts/up.sh $(VENV)
+
+down:
+	@bash scripts/down.sh
+
+test: setup
+	$(PY) -m pytest $(PYTEST_ARGS)
+
+lint: setup
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check . || true
+	$(VENV)/bin/mypy services instance_manager geometry_service fieldbus_gateway agent
+
+openapi: setup
+	$(PY) openapi/generate.py
+
+openapi-check: setup
+	$(PY) openapi/generate.py --check
+
+bench: setup
+	@for f in bench/*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+
+clean:
+	rm -rf $(VENV) build *.egg-info .mypy_cache .ruff_cache .pytest_cache
+	find . -name '*.so' -path './services/*' -delete

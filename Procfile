@@ -1,0 +1,3 @@
+manager: python -m instance_manager
+geometry: python -m geometry_service
+gateway: python -m fieldbus_gateway

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Create the virtual environment from nothing: system packages for the BiTRRT extension,
+# torch==2.13.0 first (the local CPU wheel; any other version pulls a multi-GB CUDA build),
+# then the project with its pinned dev extras, then the native BiTRRT planner binding.
+set -euo pipefail
+VENV=${1:-.venv}
+cd "$(dirname "$0")/.."
+
+need_apt=()
+for pkg in libompl-dev pybind11-dev g++; do
+  dpkg -s "$pkg" >/dev/null 2>&1 || need_apt+=("$pkg")
+done
+if ((${#need_apt[@]})); then
+  if [[ $(id -u) == 0 ]]; then
+    echo "setup: installing Debian packages: ${need_apt[*]}"
+    apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need_apt[@]}" >/dev/null
+  else
+    echo "setup: please install the Debian packages ${need_apt[*]} (sudo apt-get install ${need_apt[*]})" >&2
+    exit 1
+  fi
+fi
+
+PYTHON=${PYTHON:-python3.11}
+if [[ ! -x $VENV/bin/python ]]; then
+  echo "setup: creating $VENV with $PYTHON"
+  "$PYTHON" -m venv "$VENV"
+fi
+"$VENV/bin/python" -m pip install -q --upgrade pip
+"$VENV/bin/python" -m pip install -q torch==2.13.0
+"$VENV/bin/python" -m pip install -q -e '.[dev]'
+if [[ -f native/bitrrt/build.py ]]; then
+  "$VENV/bin/python" native/bitrrt/build.py
+fi
+echo "setup: done ($VENV)"

@@ -1,0 +1,188 @@
+"""The app factory every service uses.
+
+``create_app`` gives a FastAPI app with ``/healthz``, ``/metrics`` (Prometheus text),
+request logging with a request id (``X-Request-ID``), a request-body size limit, and
+one exception handler that maps the kit's domain errors -- and pydantic's validation
+errors -- to JSON ``{"error": code, "detail": text}``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import uuid
+from collections.abc import Awaitable, Callable, Sequence
+from contextlib import AbstractAsyncContextManager
+from typing import Any
+
+import orjson
+from fastapi import APIRouter, FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse, PlainTextResponse
+from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
+from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from services.config import ServiceSettings
+from services.errors import DeepbuilderError
+from services.logging import request_id
+from services.metrics import AppMetrics
+
+logger = logging.getLogger(__name__)
+
+HealthCheck = Callable[[], Awaitable[dict[str, Any]]]
+
+
+class OrjsonResponse(JSONResponse):
+    """JSON via orjson (numpy arrays allowed). For hot routes that return plain dicts."""
+
+    def render(self, content: Any) -> bytes:
+        return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS)
+
+
+def error_response(status: int, code: str, detail: Any, **extra: Any) -> OrjsonResponse:
+    return OrjsonResponse({"error": code, "detail": detail, **extra}, status_code=status)
+
+
+def _describe_validation(exc: RequestValidationError) -> str:
+    parts = []
+    for err in exc.errors():
+        loc = ".".join(str(p) for p in err.get("loc", ()))
+        got = err.get("input")
+        got_text = repr(got)
+        if len(got_text) > 80:
+            got_text = got_text[:77] + "..."
+        parts.append(f"{loc}: {err.get('msg')} (got {got_text})")
+    return "; ".join(parts) or "invalid request"
+
+
+class KitMiddleware:
+    """Pure-ASGI middleware: request id, access log, metrics, body-size limit (cheap on hot paths)."""
+
+    def __init__(self, app: ASGIApp, metrics: AppMetrics, max_body_bytes: int) -> None:
+        self.app = app
+        self.metrics = metrics
+        self.max_body = max_body_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        rid = ""
+        for key, value in scope.get("headers", ()):
+            if key == b"x-request-id":
+                rid = value.decode("latin-1")[:64]
+            elif key == b"content-length" and value.isdigit() and int(value) > self.max_body:
+                resp = error_response(
+                    413, "payload_too_large", f"expected a body of at most {self.max_body} bytes, got {int(value)}"
+                )
+                await resp(scope, receive, send)
+                return
+        rid = rid or uuid.uuid4().hex[:16]
+        token = request_id.set(rid)
+        status_holder = [500]
+        started = time.perf_counter()
+        seen = [0]
+        max_body = self.max_body
+
+        async def limited_receive() -> Message:
+            message = await receive()
+            if message["type"] == "http.request":
+                seen[0] += len(message.get("body", b""))
+                if seen[0] > max_body:
+                    raise _BodyTooLarge(seen[0])
+            return message
+
+        async def send_wrapper(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                status_holder[0] = message["status"]
+                message.setdefault("headers", [])
+                message["headers"] = [*message["headers"], (b"x-request-id", rid.encode())]
+            await send(message)
+
+        try:
+            await self.app(scope, limited_receive, send_wrapper)
+        except _BodyTooLarge as exc:
+            resp = error_response(
+                413, "payload_too_large", f"expected a body of at most {max_body} bytes, got more than {exc.args[0]}"
+            )
+            await resp(scope, receive, send_wrapper)
+        finally:
+            elapsed = time.perf_counter() - started
+            route = scope.get("route")
+            path = getattr(route, "path", None) or "unmatched"
+            self.metrics.requests.labels(self.metrics.service, scope["method"], path, str(status_holder[0])).inc()
+            self.metrics.latency.labels(self.metrics.service, path).observe(elapsed)
+            if logger.isEnabledFor(logging.DEBUG) or status_holder[0] >= 400:
+                logger.log(
+                    logging.INFO if status_holder[0] < 500 else logging.WARNING,
+                    "%s %s -> %d in %.2f ms", scope["method"], scope["path"], status_holder[0], elapsed * 1e3,
+                )
+            request_id.reset(token)
+
+
+class _BodyTooLarge(Exception):
+    pass
+
+
+def create_app(
+    *,
+    title: str,
+    version: str,
+    settings: ServiceSettings,
+    routers: Sequence[APIRouter] = (),
+    lifespan: Callable[[FastAPI], AbstractAsyncContextManager[None]] | None = None,
+    health: HealthCheck | None = None,
+    description: str = "",
+) -> FastAPI:
+    """Build a service app. ``health`` adds service-specific fields to ``/healthz``;
+    a ``"status"`` other than ``"ok"`` in its answer turns the reply into a 503."""
+    app = FastAPI(title=title, version=version, description=description, lifespan=lifespan)
+    app.state.settings = settings
+    metrics = AppMetrics(title)
+    app.state.metrics = metrics
+
+    @app.get("/healthz", tags=["kit"], summary="Liveness and readiness")
+    async def healthz() -> JSONResponse:
+        body: dict[str, Any] = {"status": "ok", "service": title, "version": version}
+        if health is not None:
+            body.update(await health())
+        return OrjsonResponse(body, status_code=200 if body["status"] == "ok" else 503)
+
+    @app.get("/metrics", tags=["kit"], summary="Prometheus metrics", response_class=PlainTextResponse)
+    async def prometheus() -> PlainTextResponse:
+        return PlainTextResponse(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
+
+    for router in routers:
+        app.include_router(router)
+
+    @app.exception_handler(DeepbuilderError)
+    async def _domain(_: Request, exc: DeepbuilderError) -> JSONResponse:
+        return OrjsonResponse(exc.to_dict(), status_code=exc.status)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(_: Request, exc: RequestValidationError) -> JSONResponse:
+        return error_response(422, "validation_error", _describe_validation(exc))
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
+        code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
+        return error_response(exc.status_code, code, exc.detail, )
+
+    @app.exception_handler(Exception)
+    async def _unexpected(_: Request, exc: Exception) -> JSONResponse:
+        logger.exception("unhandled error")
+        return error_response(500, "internal_error", f"{type(exc).__name__}: {exc}")
+
+    app.add_middleware(KitMiddleware, metrics=metrics, max_body_bytes=settings.max_body_bytes)
+    return app
+
+
+def serve(app: FastAPI | str, settings: ServiceSettings) -> None:
+    """Run an app under uvicorn (uvloop + httptools) on the configured host and port."""
+    import uvicorn
+
+    uvicorn.run(
+        app, host=settings.host, port=settings.port, loop="uvloop", http="httptools",
+        log_level=settings.log_level.lower(), access_log=False, ws="websockets",
+    )

@@ -1,0 +1,35 @@
+"""Bearer-token dependency for routes that move a machine, write a PLC variable or kill processes."""
+
+from __future__ import annotations
+
+import hmac
+from typing import Annotated
+
+from fastapi import Depends, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from services.errors import Unauthorized
+
+_bearer = HTTPBearer(auto_error=False, description="DEEPBUILDER_TOKEN")
+
+
+def check_token(expected: str | None, presented: str | None) -> None:
+    """Raise :class:`Unauthorized` unless ``presented`` equals ``expected`` (constant time)."""
+    if expected is None:
+        raise Unauthorized("this route needs a token, but the service has none configured (set DEEPBUILDER_TOKEN)")
+    if presented is None:
+        raise Unauthorized("expected 'Authorization: Bearer <DEEPBUILDER_TOKEN>', got no credentials")
+    if not hmac.compare_digest(expected.encode(), presented.encode()):
+        raise Unauthorized("expected the configured DEEPBUILDER_TOKEN, got a different token")
+
+
+def require_token(
+    request: Request,
+    credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+) -> None:
+    """FastAPI dependency: the app's settings (``app.state.settings``) hold the token."""
+    secret = request.app.state.settings.token
+    check_token(secret.get_secret_value() if secret else None, credentials.credentials if credentials else None)
+
+
+TokenDep = Annotated[None, Depends(require_token)]

@@ -1,0 +1,1 @@
+"""The simulation worker: one process per training session, hosting one scene."""
