@@ -25,9 +25,13 @@ if [[ ! -x $VENV/bin/python ]]; then
   echo "setup: creating $VENV with $PYTHON"
   "$PYTHON" -m venv "$VENV"
 fi
-"$VENV/bin/python" -m pip install -q --upgrade pip
-"$VENV/bin/python" -m pip install -q torch==2.13.0
-"$VENV/bin/python" -m pip install -q -e '.[dev]'
+pip_install() {
+  # pip's own config here lists extra local indexes; their "is ignored" warnings are noise.
+  "$VENV/bin/python" -m pip install -q "$@" 2> >(grep -v -e "is ignored: it is neither" -e BuildBackendWarning >&2)
+}
+pip_install --upgrade pip
+pip_install torch==2.13.0
+pip_install -e '.[dev]'
 if [[ -f native/bitrrt/build.py ]]; then
   "$VENV/bin/python" native/bitrrt/build.py
 fi

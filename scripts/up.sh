@@ -1,17 +1,22 @@
 #!/usr/bin/env bash
 # Start every service natively on its embedded defaults under honcho (a Procfile runner).
-# Ctrl-C, or `make down` from another shell, stops them all; honcho signals each process group.
+# Ctrl-C, or `make down` from another shell, stops them all: honcho signals each process, and the
+# instance manager stops its simulation workers on the way out.
 set -euo pipefail
 VENV=${1:-.venv}
 cd "$(dirname "$0")/.."
-mkdir -p .run
+RUN_DIR=${DEEPBUILDER_RUN_DIR:-.run}
+mkdir -p "$RUN_DIR"
+if [[ -f $RUN_DIR/up.pid ]] && kill -0 "$(cat "$RUN_DIR/up.pid")" 2>/dev/null; then
+  echo "up: already running (pid $(cat "$RUN_DIR/up.pid")); 'make down' first" >&2
+  exit 1
+fi
 host=${DEEPBUILDER_HOST:-127.0.0.1}
 echo "deepbuilder is starting. OpenAPI UIs:"
 echo "  instance manager  http://$host:${DEEPBUILDER_MANAGER_PORT:-8000}/docs"
 echo "  geometry service  http://$host:${DEEPBUILDER_GEOMETRY_PORT:-8001}/docs"
-echo "  fieldbus gateway  http://$host:${DEEPBUILDER_GATEWAY_PORT:-8528}/docs  (monitor page: /)"
+echo "  fieldbus gateway  http://$host:${DEEPBUILDER_GATEWAY_PORT:-8528}/docs  (monitor page: http://$host:${DEEPBUILDER_GATEWAY_PORT:-8528}/)"
 echo "Stop with Ctrl-C or 'make down'."
 export PATH="$PWD/$VENV/bin:$PATH" PYTHONUNBUFFERED=1
-echo $$ > .run/up.pid
-trap 'rm -f .run/up.pid' EXIT
-"$VENV/bin/honcho" start -f Procfile
+echo $$ > "$RUN_DIR/up.pid"
+exec "$VENV/bin/honcho" start -f Procfile

@@ -1,0 +1,71 @@
+"""The deployment files point at real entry points and ports (no Docker engine runs here)."""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from services.config import ServiceSettings
+
+ROOT = Path(__file__).resolve().parents[1]
+COMPOSE = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
+EXPECTED_PORTS = {"instance_manager": 8000, "geometry_service": 8001, "fieldbus_gateway": 8528}
+
+
+def settings_class(package: str) -> type[ServiceSettings]:
+    module = importlib.import_module(f"{package}.config")
+    found = [
+        v for v in vars(module).values()
+        if isinstance(v, type) and issubclass(v, ServiceSettings) and v is not ServiceSettings
+    ]
+    assert len(found) == 1, f"expected one Settings class in {package}.config, got {found}"
+    return found[0]
+
+
+def test_every_service_is_in_compose() -> None:
+    modules = {svc["command"][2] for svc in COMPOSE["services"].values()}
+    assert modules == set(EXPECTED_PORTS)
+
+
+@pytest.mark.parametrize("name", sorted(COMPOSE["services"]))
+def test_compose_service_entry_point_and_port(name: str) -> None:
+    svc = COMPOSE["services"][name]
+    python, flag, package = svc["command"]
+    assert (python, flag) == ("python", "-m")
+    assert importlib.util.find_spec(f"{package}.__main__") is not None, f"{package} has no __main__"
+    default_port = settings_class(package)().port
+    assert default_port == EXPECTED_PORTS[package]
+    (mapping,) = svc["ports"]
+    host_ip, host_port, container_port = mapping.split(":")
+    assert host_ip == "127.0.0.1"
+    assert int(host_port) == int(container_port) == default_port
+    port_env = [k for k in svc["environment"] if k.endswith("_PORT")]
+    assert len(port_env) == 1 and int(svc["environment"][port_env[0]]) == default_port
+    # the port variable really is the one the service's Settings reads
+    health = " ".join(svc["healthcheck"]["test"])
+    assert re.search(rf"127\.0\.0\.1:{default_port}/healthz", health)
+
+
+@pytest.mark.parametrize("package", sorted(EXPECTED_PORTS))
+def test_port_variable_is_read(package: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    svc = next(s for s in COMPOSE["services"].values() if s["command"][2] == package)
+    (port_env,) = [k for k in svc["environment"] if k.endswith("_PORT")]
+    monkeypatch.setenv(port_env, "9123")
+    assert settings_class(package)().port == 9123
+
+
+def test_procfile_matches_compose() -> None:
+    lines = [ln.split(":", 1)[1].split() for ln in (ROOT / "Procfile").read_text().splitlines() if ln.strip()]
+    assert sorted(cmd[2] for cmd in lines) == sorted(EXPECTED_PORTS)
+
+
+def test_dockerfile_builds_what_setup_builds() -> None:
+    text = (ROOT / "Dockerfile").read_text()
+    assert "torch==2.13.0" in text and "libompl-dev" in text and "native/bitrrt/build.py" in text
+    for package in EXPECTED_PORTS:
+        assert f"COPY {package}" in text
