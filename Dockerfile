@@ -16,7 +16,7 @@ COPY instance_manager ./instance_manager
 COPY geometry_service ./geometry_service
 COPY fieldbus_gateway ./fieldbus_gateway
 COPY native ./native
-RUN pip install --no-cache-dir -e . && python native/bitrrt/build.py
+RUN pip install --no-cache-dir -e . && sh native/bitrrt/build.sh python
 
 RUN useradd --create-home deepbuilder && mkdir -p /data && chown deepbuilder /data
 USER deepbuilder

@@ -32,7 +32,6 @@ pip_install() {
 pip_install --upgrade pip
 pip_install torch==2.13.0
 pip_install -e '.[dev]'
-if [[ -f native/bitrrt/build.py ]]; then
-  "$VENV/bin/python" native/bitrrt/build.py
-fi
+# OMPL's BiTRRT (the paper's planner) has no binding in the ompl wheel: compile ours against libompl-dev.
+sh native/bitrrt/build.sh "$VENV/bin/python"
 echo "setup: done ($VENV)"

@@ -66,6 +66,6 @@ def test_procfile_matches_compose() -> None:
 
 def test_dockerfile_builds_what_setup_builds() -> None:
     text = (ROOT / "Dockerfile").read_text()
-    assert "torch==2.13.0" in text and "libompl-dev" in text and "native/bitrrt/build.py" in text
+    assert "torch==2.13.0" in text and "libompl-dev" in text and "native/bitrrt/build.sh" in text
     for package in EXPECTED_PORTS:
         assert f"COPY {package}" in text

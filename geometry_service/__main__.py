@@ -1,0 +1,3 @@
+from geometry_service.main import main
+
+main()

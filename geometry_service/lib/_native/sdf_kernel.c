@@ -1,0 +1,143 @@
+/* Exact banded distances to triangles on a grid, then closest-triangle propagation by fast sweeping
+ * (the approach of Bridson's makelevelset3): every voxel keeps the index of the nearest triangle found so far;
+ * sweeps in the 8 octant orders offer each voxel its causal neighbours' triangles, scored exactly.
+ * Built on first use by geometry_service/lib/native.py (cc -O3 -shared). Unsigned squared distances. */
+#include <math.h>
+#include <stddef.h>
+
+static double dot3(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+
+/* squared distance from p to triangle t (9 doubles), Ericson RTCD 5.1.5 */
+static double tri_d2(const double *p, const double *t) {
+    const double *a = t, *b = t + 3, *c = t + 6;
+    double ab[3], ac[3], ap[3], bp[3], cp[3], q[3];
+    for (int i = 0; i < 3; i++) {
+        ab[i] = b[i] - a[i]; ac[i] = c[i] - a[i]; ap[i] = p[i] - a[i]; bp[i] = p[i] - b[i]; cp[i] = p[i] - c[i];
+    }
+    double d1 = dot3(ab, ap), d2 = dot3(ac, ap), d3 = dot3(ab, bp), d4 = dot3(ac, bp);
+    double d5 = dot3(ab, cp), d6 = dot3(ac, cp);
+    if (d1 <= 0 && d2 <= 0) { for (int i = 0; i < 3; i++) q[i] = a[i]; }
+    else if (d3 >= 0 && d4 <= d3) { for (int i = 0; i < 3; i++) q[i] = b[i]; }
+    else if (d6 >= 0 && d5 <= d6) { for (int i = 0; i < 3; i++) q[i] = c[i]; }
+    else {
+        double vc = d1 * d4 - d3 * d2, vb = d5 * d2 - d1 * d6, va = d3 * d6 - d5 * d4;
+        if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+            double v = d1 / (d1 - d3); for (int i = 0; i < 3; i++) q[i] = a[i] + v * ab[i];
+        } else if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+            double w = d2 / (d2 - d6); for (int i = 0; i < 3; i++) q[i] = a[i] + w * ac[i];
+        } else if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+            double w = (d4 - d3) / ((d4 - d3) + (d5 - d6)); for (int i = 0; i < 3; i++) q[i] = b[i] + w * (c[i] - b[i]);
+        } else {
+            double den = 1.0 / (va + vb + vc), v = vb * den, w = vc * den;
+            for (int i = 0; i < 3; i++) q[i] = a[i] + ab[i] * v + ac[i] * w;
+        }
+    }
+    double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
+    return dx * dx + dy * dy + dz * dz;
+}
+
+static int clampi(int v, int lo, int hi) { return v < lo ? lo : (v > hi ? hi : v); }
+
+/* best_d2 (n, filled with +inf) and best_tri (n, filled with -1) are updated in place. */
+void sdf_band(const double *tri, long ntri, const double *origin, const double *h, const long *shape,
+              double band, double *best_d2, long *best_tri) {
+    long nx = shape[0], ny = shape[1], nz = shape[2];
+    for (long t = 0; t < ntri; t++) {
+        const double *v = tri + 9 * t;
+        int lo[3], hi[3];
+        for (int ax = 0; ax < 3; ax++) {
+            double mn = fmin(v[ax], fmin(v[3 + ax], v[6 + ax])), mx = fmax(v[ax], fmax(v[3 + ax], v[6 + ax]));
+            lo[ax] = clampi((int)ceil((mn - band - origin[ax]) / h[ax]), 0, (int)shape[ax] - 1);
+            hi[ax] = clampi((int)floor((mx + band - origin[ax]) / h[ax]), -1, (int)shape[ax] - 1);
+        }
+        for (int i = lo[0]; i <= hi[0]; i++)
+            for (int j = lo[1]; j <= hi[1]; j++)
+                for (int k = lo[2]; k <= hi[2]; k++) {
+                    double p[3] = {origin[0] + i * h[0], origin[1] + j * h[1], origin[2] + k * h[2]};
+                    long idx = ((long)i * ny + j) * nz + k;
+                    double d2 = tri_d2(p, v);
+                    if (d2 < best_d2[idx]) { best_d2[idx] = d2; best_tri[idx] = t; }
+                }
+    }
+    (void)nx;
+}
+
+/* sph: per triangle centroid (3) and the radius of the sphere about it holding the triangle (1) */
+static inline void check(const double *tri, const double *sph, const double *p, long idx, long nidx,
+                         double *best_d2, long *best_tri) {
+    long t = best_tri[nidx];
+    if (t < 0 || t == best_tri[idx]) return;
+    const double *s = sph + 4 * t;
+    double dx = p[0] - s[0], dy = p[1] - s[1], dz = p[2] - s[2];
+    double lower = sqrt(dx * dx + dy * dy + dz * dz) - s[3];
+    if (lower > 0 && lower * lower >= best_d2[idx]) return; /* cannot beat the current best */
+    double d2 = tri_d2(p, tri + 9 * t);
+    if (d2 < best_d2[idx]) { best_d2[idx] = d2; best_tri[idx] = t; }
+}
+
+void sdf_sweep(const double *tri, const double *sph, const double *origin, const double *h, const long *shape,
+               int rounds, int diagonals, double band, double *best_d2, long *best_tri) {
+    double final_d2 = band * band;
+    long nx = shape[0], ny = shape[1], nz = shape[2];
+    for (int r = 0; r < rounds; r++)
+        for (int oct = 0; oct < 8; oct++) {
+            int di = (oct & 1) ? -1 : 1, dj = (oct & 2) ? -1 : 1, dk = (oct & 4) ? -1 : 1;
+            long i0 = di > 0 ? 1 : nx - 2, j0 = dj > 0 ? 1 : ny - 2, k0 = dk > 0 ? 1 : nz - 2;
+            for (long i = i0; i >= 0 && i < nx; i += di)
+                for (long j = j0; j >= 0 && j < ny; j += dj)
+                    for (long k = k0; k >= 0 && k < nz; k += dk) {
+                        long idx = (i * ny + j) * nz + k;
+                        if (best_d2[idx] <= final_d2) continue; /* exact from the band */
+                        double p[3] = {origin[0] + i * h[0], origin[1] + j * h[1], origin[2] + k * h[2]};
+                        check(tri, sph, p, idx, ((i - di) * ny + j) * nz + k, best_d2, best_tri);
+                        check(tri, sph, p, idx, (i * ny + (j - dj)) * nz + k, best_d2, best_tri);
+                        check(tri, sph, p, idx, (i * ny + j) * nz + (k - dk), best_d2, best_tri);
+                        if (diagonals) {
+                            check(tri, sph, p, idx, ((i - di) * ny + (j - dj)) * nz + k, best_d2, best_tri);
+                            check(tri, sph, p, idx, ((i - di) * ny + j) * nz + (k - dk), best_d2, best_tri);
+                            check(tri, sph, p, idx, (i * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri);
+                            check(tri, sph, p, idx, ((i - di) * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri);
+                        }
+                    }
+        }
+}
+
+/* Inside mask by parity of crossings of rays along +z through the voxel columns, offset by (jx, jy) so that
+ * no ray meets an edge or a vertex exactly. inside (n) is zeroed by the caller; counts (nx*ny*(nz+1)) too. */
+void sdf_parity(const double *tri, long ntri, const double *origin, const double *h, const long *shape,
+                double jx, double jy, int *counts, unsigned char *inside) {
+    long nx = shape[0], ny = shape[1], nz = shape[2];
+    for (long t = 0; t < ntri; t++) {
+        const double *v = tri + 9 * t;
+        double x0 = v[0], y0 = v[1], z0 = v[2], x1 = v[3], y1 = v[4], z1 = v[5], x2 = v[6], y2 = v[7], z2 = v[8];
+        double det = (y1 - y2) * (x0 - x2) + (x2 - x1) * (y0 - y2);
+        if (fabs(det) < 1e-300) continue;
+        int lo[2], hi[2];
+        for (int ax = 0; ax < 2; ax++) {
+            double mn = fmin(v[ax], fmin(v[3 + ax], v[6 + ax])), mx = fmax(v[ax], fmax(v[3 + ax], v[6 + ax]));
+            lo[ax] = clampi((int)ceil((mn - origin[ax]) / h[ax]) - 1, 0, (int)shape[ax] - 1);
+            hi[ax] = clampi((int)floor((mx - origin[ax]) / h[ax]) + 1, -1, (int)shape[ax] - 1);
+        }
+        for (int i = lo[0]; i <= hi[0]; i++)
+            for (int j = lo[1]; j <= hi[1]; j++) {
+                double x = origin[0] + i * h[0] + jx, y = origin[1] + j * h[1] + jy;
+                double l0 = ((y1 - y2) * (x - x2) + (x2 - x1) * (y - y2)) / det;
+                double l1 = ((y2 - y0) * (x - x2) + (x0 - x2) * (y - y2)) / det;
+                double l2 = 1.0 - l0 - l1;
+                if (!(l0 > 0 && l1 > 0 && l2 > 0)) continue;
+                double zc = l0 * z0 + l1 * z1 + l2 * z2;
+                long k0 = (long)floor((zc - origin[2]) / h[2]) + 1;
+                if (k0 < 0) k0 = 0;
+                if (k0 > nz) k0 = nz;
+                counts[((long)i * ny + j) * (nz + 1) + k0] += 1;
+            }
+    }
+    for (long i = 0; i < nx; i++)
+        for (long j = 0; j < ny; j++) {
+            int c = 0;
+            for (long k = 0; k < nz; k++) {
+                c += counts[(i * ny + j) * (nz + 1) + k];
+                inside[(i * ny + j) * nz + k] = (unsigned char)(c & 1);
+            }
+        }
+}

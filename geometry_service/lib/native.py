@@ -1,0 +1,111 @@
+"""The SDF kernel in C (``_native/sdf_kernel.c``), built on first use with the system C compiler.
+
+numpy alone needed 150-700 ms for a 64^3 SDF of a 30-segment state (2,400 triangles) and still erred by 5 mm
+far from the surface (bench/geometry_sdf.py); the loops below take about 45 ms and are exact to 0.1 mm.
+The shared object goes to ``$DEEPBUILDER_CACHE`` (default ``~/.cache/deepbuilder``), named by the hash of the
+source, the flags and the CPU model, so a change rebuilds. No compiler: :func:`load` returns None and
+:mod:`sdf` takes its numpy path.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import logging
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+logger = logging.getLogger(__name__)
+
+_SOURCE = Path(__file__).with_name("_native") / "sdf_kernel.c"
+_lib: ctypes.CDLL | None = None
+_tried = False
+
+_D = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+_L = np.ctypeslib.ndpointer(dtype=np.int64, flags="C_CONTIGUOUS")
+_I = np.ctypeslib.ndpointer(dtype=np.int32, flags="C_CONTIGUOUS")
+_U8 = np.ctypeslib.ndpointer(dtype=np.uint8, flags="C_CONTIGUOUS")
+
+
+_FLAGS = ("-O3", "-march=native", "-fPIC", "-shared")
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line
+    except OSError:
+        pass
+    return platform.machine()
+
+
+def _cache_dir() -> Path:
+    return Path(os.environ.get("DEEPBUILDER_CACHE", Path.home() / ".cache" / "deepbuilder"))
+
+
+def load() -> ctypes.CDLL | None:
+    """The compiled kernel, building it when needed; None when no C compiler is available."""
+    global _lib, _tried
+    if _lib is not None or _tried:
+        return _lib
+    _tried = True
+    source = _SOURCE.read_bytes()
+    # -march=native: the name carries the CPU model too, so a cache moved to another CPU rebuilds
+    key = hashlib.sha256(source + " ".join(_FLAGS).encode() + _cpu_model().encode()).hexdigest()[:16]
+    target = _cache_dir() / f"sdf_kernel_{key}.so"
+    if not target.exists():
+        compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
+        if compiler is None:
+            logger.warning("no C compiler: the SDF uses its slower numpy path")
+            return None
+        target.parent.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
+            out = Path(tmp) / target.name
+            cmd = [compiler, *_FLAGS, "-o", str(out), str(_SOURCE), "-lm"]
+            done = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            if done.returncode != 0:
+                logger.warning("building the SDF kernel failed (%s): numpy path", done.stderr.strip()[:500])
+                return None
+            os.replace(out, target)  # atomic: concurrent builders cannot see a half-written file
+    lib = ctypes.CDLL(str(target))
+    lib.sdf_band.argtypes = [_D, ctypes.c_long, _D, _D, _L, ctypes.c_double, _D, _L]
+    lib.sdf_band.restype = None
+    lib.sdf_sweep.argtypes = [_D, _D, _D, _D, _L, ctypes.c_int, ctypes.c_int, ctypes.c_double, _D, _L]
+    lib.sdf_sweep.restype = None
+    lib.sdf_parity.argtypes = [_D, ctypes.c_long, _D, _D, _L, ctypes.c_double, ctypes.c_double, _I, _U8]
+    lib.sdf_parity.restype = None
+    _lib = lib
+    return lib
+
+
+def signed_grid(tri: np.ndarray, origin: np.ndarray, spacing: np.ndarray, shape: tuple[int, int, int],
+                band: float, jitter: tuple[float, float], rounds: int = 1,
+                diagonals: bool = False) -> np.ndarray | None:
+    """Signed distance (shape) of a closed mesh ``tri : (m, 3, 3)`` on a grid, or None without the kernel."""
+    lib = load()
+    if lib is None:
+        return None
+    n = int(np.prod(shape))
+    d2 = np.full(n, np.inf)
+    best = np.full(n, -1, dtype=np.int64)
+    t = np.ascontiguousarray(tri, dtype=np.float64).reshape(-1)
+    o = np.ascontiguousarray(origin, dtype=np.float64)
+    h = np.ascontiguousarray(spacing, dtype=np.float64)
+    s = np.asarray(shape, dtype=np.int64)
+    lib.sdf_band(t, len(tri), o, h, s, float(band), d2, best)
+    centre = tri.mean(axis=1)
+    radius = np.linalg.norm(tri - centre[:, None, :], axis=2).max(axis=1)
+    sph = np.ascontiguousarray(np.column_stack([centre, radius]), dtype=np.float64).reshape(-1)
+    lib.sdf_sweep(t, sph, o, h, s, int(rounds), int(diagonals), float(band), d2, best)
+    counts = np.zeros(int(shape[0] * shape[1] * (shape[2] + 1)), dtype=np.int32)
+    inside = np.zeros(n, dtype=np.uint8)
+    lib.sdf_parity(t, len(tri), o, h, s, float(jitter[0]), float(jitter[1]), counts, inside)
+    dist = np.sqrt(d2)
+    return np.where(inside.astype(bool), -dist, dist).reshape(shape)

@@ -1,0 +1,168 @@
+"""Slicing a printable segment into a tool path: layers parallel to the TCP plane, outline plus infill.
+
+Layers are the planes z = z_min + (k + 1/2) * layer_height of the layer frame (see :mod:`candidate`), sliced
+with ``Manifold.slice`` (about 100x faster than trimesh's ``section_multiplane`` here). Each layer gets its
+outline inset by half a bead, then a zig-zag infill of lines one bead apart inside the outline, alternating
+between the layer's x and y directions. The path starts and ends at the action pose (``layer == -1``).
+
+Robustness (the paper's script failed on about 5 % of cases): a section too thin for the bead is inset by
+ever smaller amounts down to a hair, so every non-empty section gets an outline; the only failure left is a
+segment with no section at all, which :func:`plan` reports as :class:`NotPrintable`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import manifold3d as m3d
+import numpy as np
+
+from geometry_service.errors import GeometryInputError, NotPrintable
+from geometry_service.lib.candidate import to_frame
+from geometry_service.lib.printability import Printability
+from geometry_service.lib.tolerances import LENGTH_EPS, MAX_PATH_LINES, PrintParams
+
+logger = logging.getLogger(__name__)
+
+#: insets tried, in multiples of the bead width, before giving up on a bead-wide outline
+_INSETS = (0.5, 0.25, 0.0625, 1e-3)
+
+
+@dataclass
+class ToolPath:
+    """Waypoints in world coordinates; the move *into* waypoint i extrudes when ``extrude[i]``.
+
+    positions : (n, 3) float; extrude : (n,) bool; layer : (n,) int (-1 at the action pose);
+    layer_heights : (k,) float, z of each layer in the layer frame; quaternion : (4,) nozzle orientation."""
+
+    positions: np.ndarray
+    extrude: np.ndarray
+    layer: np.ndarray
+    layer_heights: np.ndarray
+    quaternion: np.ndarray
+    extrude_length: float
+    travel_length: float
+    print_time: float
+    volume: float
+    layer_frame: np.ndarray
+
+    @property
+    def layer_count(self) -> int:
+        return len(self.layer_heights)
+
+    @property
+    def path_length(self) -> float:
+        return self.extrude_length + self.travel_length
+
+
+def plan(result: Printability, params: PrintParams | None = None) -> ToolPath:
+    """The tool path of a printable candidate. Raises :class:`NotPrintable` otherwise."""
+    p = params or PrintParams()
+    seg = result.segment_layer
+    if not result.printable or seg is None:
+        raise NotPrintable(f"expected a printable candidate, got reason {result.reason!r}",
+                           extra={"reason": result.reason})
+    bb = seg.bounding_box()
+    z0, z1 = float(bb[2]), float(bb[5])
+    n = max(1, math.floor((z1 - z0) / p.layer_height + 1e-9))
+    lines = n * (1 + max(bb[3] - bb[0], bb[4] - bb[1]) / p.bead_width)
+    if lines > MAX_PATH_LINES:
+        raise GeometryInputError(f"expected a tool path of at most {MAX_PATH_LINES} lines, got about {lines:.0f} "
+                                 f"({n} layers of {p.layer_height} m, bead width {p.bead_width} m)")
+    heights = z0 + (np.arange(n) + 0.5) * p.layer_height
+    if heights[-1] >= z1:  # a segment thinner than one layer: one layer through its middle
+        heights = np.array([0.5 * (z0 + z1)])
+    points: list[np.ndarray] = [np.zeros((1, 3))]
+    flags: list[np.ndarray] = [np.zeros(1, dtype=bool)]
+    layers: list[np.ndarray] = [np.full(1, -1)]
+    used: list[float] = []
+    for k, z in enumerate(heights):
+        section = seg.slice(float(z))
+        if section.is_empty():
+            continue
+        xy, ext = _layer_moves(section, p.bead_width, vertical=bool(k % 2))
+        if len(xy) == 0:
+            continue
+        used.append(float(z))
+        points.append(np.column_stack([xy, np.full(len(xy), z)]))
+        flags.append(ext)
+        layers.append(np.full(len(xy), len(used) - 1))
+    if not used:
+        raise NotPrintable("expected a segment with at least one non-empty layer, got none",
+                           extra={"reason": "no_layers"})
+    points.append(np.zeros((1, 3)))
+    flags.append(np.zeros(1, dtype=bool))
+    layers.append(np.full(1, -1))
+    local = np.vstack(points)
+    extrude = np.concatenate(flags)
+    step = np.linalg.norm(np.diff(local, axis=0), axis=1)
+    ext_len = float(step[extrude[1:]].sum())
+    travel_len = float(step[~extrude[1:]].sum())
+    return ToolPath(
+        positions=to_frame(local, result.candidate.layer_frame), extrude=extrude, layer=np.concatenate(layers),
+        layer_heights=np.asarray(used), quaternion=result.candidate.quaternion, extrude_length=ext_len,
+        travel_length=travel_len, print_time=ext_len / p.feed_rate + travel_len / p.travel_rate,
+        volume=result.segment_volume, layer_frame=result.candidate.layer_frame,
+    )
+
+
+def _layer_moves(section: m3d.CrossSection, bead: float, vertical: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Outline loops then infill lines of one section. Returns ``xy : (m, 2)`` and ``extrude : (m,)``."""
+    outline = m3d.CrossSection()
+    for factor in _INSETS:
+        outline = section.offset(-factor * bead, m3d.JoinType.Miter)
+        if not outline.is_empty():
+            break
+    xy: list[np.ndarray] = []
+    ext: list[np.ndarray] = []
+    for loop in outline.to_polygons():
+        loop = np.asarray(loop, dtype=np.float64)
+        closed = np.vstack([loop, loop[:1]])
+        xy.append(closed)
+        ext.append(np.r_[False, np.ones(len(loop), dtype=bool)])
+    if not outline.is_empty():
+        core = section.offset(-(_INSETS[0] + 1.0) * bead, m3d.JoinType.Miter)
+        if not core.is_empty():
+            lines = _infill(core.to_polygons(), bead, vertical)
+            if len(lines):
+                xy.append(lines.reshape(-1, 2))
+                ext.append(np.tile([False, True], len(lines)))
+    if not xy:
+        return np.zeros((0, 2)), np.zeros(0, dtype=bool)
+    return np.vstack(xy), np.concatenate(ext)
+
+
+def _infill(loops: list[np.ndarray], spacing: float, vertical: bool) -> np.ndarray:
+    """Zig-zag scan lines inside ``loops`` (even-odd). Returns ``lines : (k, 2, 2)`` (start, end)."""
+    pts = [np.asarray(lp, dtype=np.float64) for lp in loops]
+    a = np.vstack(pts)
+    b = np.vstack([np.roll(lp, -1, axis=0) for lp in pts])
+    u, w = (1, 0) if vertical else (0, 1)  # scan along u at constant w
+    lo, hi = a[:, w].min(), a[:, w].max()
+    count = math.floor((hi - lo) / spacing)
+    if count < 1:
+        levels = np.array([0.5 * (lo + hi)])
+    else:
+        levels = lo + (hi - lo - (count - 1) * spacing) / 2 + np.arange(count) * spacing
+    aw, bw = a[:, w][:, None], b[:, w][:, None]
+    crosses = (aw > levels[None, :]) != (bw > levels[None, :])
+    denom = np.where(np.abs(bw - aw) < 1e-300, 1.0, bw - aw)
+    t = (levels[None, :] - aw) / denom
+    at = a[:, u][:, None] + t * (b[:, u][:, None] - a[:, u][:, None])
+    edge, line = np.nonzero(crosses)
+    if len(edge) == 0:
+        return np.zeros((0, 2, 2))
+    along = at[edge, line]
+    # zig-zag: odd lines run backwards; sort by line, then along the line's direction
+    order = np.lexsort((np.where(line % 2 == 1, -along, along), line))
+    along, line = along[order], line[order]
+    if len(along) % 2 or np.any(line[0::2] != line[1::2]):  # cannot happen for closed loops; be safe
+        return np.zeros((0, 2, 2))
+    start, end, lvl = along[0::2], along[1::2], levels[line[0::2]]
+    keep = np.abs(end - start) > LENGTH_EPS
+    out = np.empty((int(keep.sum()), 2, 2))
+    out[:, 0, u], out[:, 1, u] = start[keep], end[keep]
+    out[:, 0, w] = out[:, 1, w] = lvl[keep]
+    return out
