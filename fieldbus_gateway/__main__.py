@@ -1,0 +1,3 @@
+from fieldbus_gateway.main import main
+
+main()

@@ -1,0 +1,35 @@
+"""The symbol table and single-variable reads and writes."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+
+from fieldbus_gateway.api.deps import GatewayDep, TokenDep
+from fieldbus_gateway.models import Reading, VariableList, WriteValue
+from services.app import OrjsonResponse
+
+router = APIRouter(tags=["variables"])
+
+
+@router.get("/variables", response_model=VariableList, summary="The symbol table")
+async def list_variables(gateway: GatewayDep) -> OrjsonResponse:
+    rows: list[dict[str, Any]] = [
+        {"name": v.name, "type": v.type.name if v.type else None, "access": v.access, "min": v.min, "max": v.max,
+         "unit": v.unit, "description": v.description, "driver": v.driver}
+        for v in gateway.variables.values()
+    ]
+    return OrjsonResponse({"variables": rows})
+
+
+@router.get("/variables/{name}", response_class=OrjsonResponse, responses={200: {"model": Reading}},
+            summary="Read one variable")
+async def read_variable(name: str, gateway: GatewayDep) -> OrjsonResponse:
+    return OrjsonResponse(await gateway.read_one(name))
+
+
+@router.put("/variables/{name}", response_class=OrjsonResponse, responses={200: {"model": Reading}},
+            summary="Write one variable (needs the token)")
+async def write_variable(name: str, body: WriteValue, gateway: GatewayDep, _: TokenDep) -> OrjsonResponse:
+    return OrjsonResponse(await gateway.write_one(name, body.value))
