@@ -1,0 +1,383 @@
+"""``block_stacking``: case study A -- a UR10 drops 12 x 12 x 8 cm blocks to build a tower.
+
+One ``act`` answers one action: 6 joint angles normalised to [-1, 1] (axes 1-2 span +-90 deg, axes 3-6
++-180 deg; values outside are clipped and ``clipped`` says so). In order, as in the paper:
+
+1. P1: collision check of the action pose holding a block (:class:`services.sim.cell.Cell`), classed
+   ``self`` / ``static`` / ``dynamic`` / ``none``; a collision ends the action.
+2. P2: a joint-space path from home with the configured planner (BiTRRT by default). When the straight
+   joint-space segment is collision-free it *is* a path, and it is used (``plan.direct``); otherwise the
+   planner searches. No path: ``reachable`` is False and the action ends.
+3. The block appears in the gripper at the pose, the fingers open, physics (1/240 s steps) runs until every
+   block rests (with a cap); resting blocks then sleep until something touches them. The arm is a set of
+   static bodies in that world (:mod:`services.sim.arm_bodies`). With ``analytic_fall`` the free fall is
+   computed in closed form (:mod:`services.sim.drop`; off by default: it saves nothing here). A block still
+   touching the robot at rest is ``stuck``; it goes home with the gripper and leaves the world.
+4. The reply: 12 x 12 height field, tower height before/after, tower tip, TCP pose, TCP-tip distance,
+   TCP-block distance and quaternion angle, stuck, collapsed, grew, block count, collision class, timings.
+
+The scene runs in-process too: ``BlockStackingScene(BlockStackingConfig(), session_dir)`` then
+``scene.act(ActArgs(action=[...]))``. Reward is the client's business.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import pybullet as p
+from pydantic import BaseModel, ConfigDict, Field
+
+from services.errors import InvalidInput
+from services.planning import plan
+from services.sim import world
+from services.sim.arm_bodies import ArmBodies
+from services.sim.cell import Cell, CellSpec
+from services.sim.drop import fall_until_near
+from services.sim.heightfield import PlayField, height_field
+from services.sim.render import Camera, render_rgb, save_png
+from services.sim.ur10 import quat_from_matrix
+from services.worker.scenes.base import NoArgs, Scene, SceneConfig, command
+
+log = logging.getLogger(__name__)
+
+#: joint span per unit of action: axes 1-2 +-90 deg, axes 3-6 +-180 deg (the paper)
+ACTION_SPAN = np.array([math.pi / 2] * 2 + [math.pi] * 4)
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Length = Annotated[float, Field(gt=0.01, le=0.5)]
+
+
+class BlockStackingConfig(SceneConfig):
+    planner: Literal["BiTRRT", "RRTConnect"] = Field(default="BiTRRT", description="P2 planner (the paper: BiTRRT)")
+    plan_max_iterations: int = Field(default=5000, ge=1, le=1_000_000, description="planner iterations per action")
+    plan_timeout_s: float = Field(default=3.0, gt=0.0, le=60.0, description="wall-clock guard per plan")
+    plan_resolution: float = Field(default=0.003, gt=0.0, le=0.1, description="motion-check step, fraction of extent")
+    plan_range: float = Field(default=0.5, ge=0.0, le=10.0, description="longest tree extension, rad (0: OMPL's)")
+    plan_connection_range: float = Field(
+        default=3.0, ge=0.0, le=100.0,
+        description="BiTRRT: trees closer than this (rad) try to join (0: OMPL's ten checking steps)")
+    plan_direct_first: bool = Field(default=True, description="accept a collision-free straight joint-space segment")
+    block_size: tuple[Length, Length, Length] = Field(default=(0.12, 0.12, 0.08), description="x, y, z in metres")
+    block_mass: float = Field(default=0.1, gt=0.0, le=20.0, description="kg (Styrofoam / cardboard)")
+    friction: float = Field(default=0.6, ge=0.0, le=5.0)
+    restitution: float = Field(default=0.1, ge=0.0, le=1.0, description="softened Styrofoam bounces little")
+    field_center: tuple[float, float] = Field(default=(-0.70, 0.0), description="play field centre (x, y), metres")
+    field_size: tuple[float, float] = Field(default=(0.96, 0.96), description="play field extent (x, y), metres")
+    field_cells: tuple[int, int] = (12, 12)
+    table_height: float = Field(default=0.8, gt=0.1, le=3.0, description="floor below the table top at z = 0")
+    max_sim_time_s: float = Field(default=6.0, gt=0.1, le=60.0, description="cap on simulated time per action")
+    analytic_fall: bool = Field(default=False, description="closed-form free fall until near contact (measured: "
+                                "no faster once the arm is static bodies; see bench/stacking_fidelity.py)")
+    sleep_at_rest: bool = Field(default=True, description="put the blocks to sleep once all rest (a third of "
+                                "the physics time; see bench/stacking_fidelity.py)")
+    rest_checks: int = Field(default=3, ge=1, le=100, description="consecutive quiet checks (4 steps apart) "
+                             "that make the world rest")
+    max_blocks: int = Field(default=64, ge=1, le=500)
+    screenshots: bool = Field(default=False, description="save a PNG after every act in the session directory")
+    screenshot_size: tuple[int, int] = Field(default=(256, 256), description="width, height")
+
+
+class ResetArgs(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    seed: int | None = Field(default=None, ge=0, le=2**32 - 1, description="seeds the planner; same seed, same answers")
+
+
+class ActArgs(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    action: list[Finite] = Field(min_length=6, max_length=6, description="6 joint values in [-1, 1]")
+
+
+class PoseArgs(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    action: list[Finite] = Field(min_length=6, max_length=6, description="6 joint values in [-1, 1]")
+
+
+class ScreenshotArgs(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    width: int = Field(default=256, ge=16, le=1280)
+    height: int = Field(default=256, ge=16, le=960)
+
+
+def quat_angle(q1: np.ndarray, q2: np.ndarray) -> float:
+    """Angle (rad) of the shortest arc between unit quaternions ``q1, q2 : (4,)``."""
+    d = abs(float(np.dot(q1, q2)))
+    return 2.0 * math.acos(min(1.0, d))
+
+
+class BlockStackingScene(Scene):
+    name = "block_stacking"
+    description = "Case study A: a UR10 on a table drops 12 x 12 x 8 cm blocks; one act = P1, P2, drop, measure."
+    Config = BlockStackingConfig
+
+    def __init__(self, config: SceneConfig, session_dir: Path) -> None:
+        super().__init__(config, Path(session_dir))
+        assert isinstance(config, BlockStackingConfig)
+        self.cfg = config
+        self.block_spec = world.BlockSpec(size=config.block_size, mass=config.block_mass,
+                                          lateral_friction=config.friction, restitution=config.restitution)
+        self.cell_spec = CellSpec()
+        self.cell = Cell(self.cell_spec, payload=config.block_size)
+        self.field = PlayField(center_xy=config.field_center, size_xy=config.field_size, cells=config.field_cells)
+        self.client = -1
+        self.seed = 0
+        self.actions = 0
+        self.shots = 0
+        self._build_world()
+        s = self.cell_spec
+        self.bounds_min = (s.plane_front_x - 3.0, s.plane_left_y - 3.0, -config.table_height - 0.5)
+        self.bounds_max = (s.plane_back_x + 3.0, s.plane_right_y + 3.0, s.plane_top_z + 3.0)
+
+    # ------------------------------------------------------------------ world
+    def _build_world(self) -> None:
+        """An emptied world built again: the same sequence of operations after every reset gives the same run
+        (removing the blocks instead leaves Bullet's caches in another state: runs then differ)."""
+        if self.client < 0:
+            self.client = world.connect()
+        else:
+            p.resetSimulation(physicsClientId=self.client)
+            p.setGravity(0.0, 0.0, world.GRAVITY, physicsClientId=self.client)
+            p.setTimeStep(world.TIME_STEP, physicsClientId=self.client)
+        c = self.client
+        s = self.cell_spec
+        table = world.TableSpec(size_xy=s.table_size, center_xy=s.table_center,
+                                lateral_friction=self.cfg.friction, restitution=self.cfg.restitution)
+        self.table = world.create_table(c, table)
+        self.floor = world.create_floor(c, -self.cfg.table_height)
+        half = self.cell.source_size / 2
+        col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=c)
+        vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=(0.3, 0.5, 0.7, 1),
+                                  physicsClientId=c)
+        self.source = p.createMultiBody(0.0, col, vis, self.cell.source_center.tolist(), physicsClientId=c)
+        # the arm as static bodies: kinematic in this world, and cheap to step (see services.sim.arm_bodies)
+        self.arm = ArmBodies(c, lateral_friction=self.cfg.friction, restitution=self.cfg.restitution)
+        self.blocks: list[int] = []
+        self._robot_to(s.home, s.grip_open)
+        self.cell.clear_dynamic()
+
+    def _robot_to(self, q: np.ndarray | tuple[float, ...], grip: float) -> None:
+        self.arm.set_pose(q, grip)
+
+    def _sync_cell(self) -> None:
+        poses = world.body_poses(self.client, self.blocks)
+        self.cell.set_dynamic_boxes([self.block_spec.size] * len(self.blocks), poses)
+
+    # ------------------------------------------------------------------ commands
+    @command(ResetArgs)
+    def reset(self, args: ResetArgs) -> dict[str, Any]:
+        """Empty table, robot home; ``seed`` fixes the planner's randomness for the episode."""
+        self.seed = args.seed if args.seed is not None else int(np.random.default_rng().integers(2**31))
+        self.actions = 0
+        self._build_world()
+        return self._measure(None)
+
+    @command(ActArgs)
+    def act(self, args: ActArgs) -> dict[str, Any]:
+        """One action: P1 collision check, P2 plan from home, drop, rest, measure (see the module doc)."""
+        if len(self.blocks) >= self.cfg.max_blocks:
+            raise InvalidInput(f"expected at most {self.cfg.max_blocks} blocks (max_blocks) before a reset, "
+                               f"got {len(self.blocks)} and one more action")
+        t0 = time.perf_counter()
+        raw = np.asarray(args.action, dtype=np.float64)
+        a = np.clip(raw, -1.0, 1.0)
+        q = a * ACTION_SPAN
+        self.actions += 1
+        before = self._tower()
+        info: dict[str, Any] = {
+            "action": a.tolist(), "clipped": bool(np.any(a != raw)), "joints": q.tolist(),
+            "collision": "none", "collision_hits": [], "reachable": False, "dropped": False,
+            "stuck": False, "collapsed": False, "grew": False,
+            "tower_height_before": before[0],
+        }
+        tcp = self.cell.tcp_pose(q)
+        tcp_pos, tcp_quat = tcp[:3, 3].copy(), quat_from_matrix(tcp[:3, :3])
+        info["tcp_pose"] = {"position": tcp_pos.tolist(), "quaternion": tcp_quat.tolist()}
+        info["tcp_tip_distance"] = float(np.linalg.norm(tcp_pos - before[1]))
+        check = self.cell.check(q)
+        t1 = time.perf_counter()
+        info["collision"], info["collision_hits"] = check.cls, list(check.hits)
+        plan_info: dict[str, Any] = {"planner": None, "direct": False, "iterations": 0, "waypoints": 0}
+        t2 = t1
+        if check.free:
+            plan_info = self._plan(q)
+            info["reachable"] = plan_info["solved"]
+            t2 = time.perf_counter()
+        info["plan"] = plan_info
+        physics: dict[str, Any] = {"steps": 0, "rested": True, "fall_skipped_m": 0.0}
+        block_pose: np.ndarray | None = None
+        if info["reachable"]:
+            block_pose, physics, stuck = self._drop(q, tcp_pos, tcp_quat)
+            info["dropped"], info["stuck"] = True, stuck
+        t3 = time.perf_counter()
+        out = self._measure(before[0])
+        if block_pose is not None:
+            info["tcp_block_distance"] = float(np.linalg.norm(block_pose[:3] - tcp_pos))
+            info["tcp_block_angle"] = quat_angle(block_pose[3:], tcp_quat)
+            info["block_pose"] = {"position": block_pose[:3].tolist(), "quaternion": block_pose[3:].tolist()}
+            info["grew"] = bool(not info["stuck"] and out["tower_height"] > before[0] + 0.01 and self._on_block())
+        else:
+            info["tcp_block_distance"], info["tcp_block_angle"], info["block_pose"] = None, None, None
+        info["collapsed"] = bool(out["tower_height"] < before[0] - 0.5 * min(self.block_spec.size))
+        info["tcp_tip_distance_after"] = float(np.linalg.norm(tcp_pos - np.asarray(out["tower_tip"])))
+        info["physics"] = physics
+        t4 = time.perf_counter()
+        info["time_s"] = {"check": t1 - t0, "planning": t2 - t1, "physics": t3 - t2, "measure": t4 - t3,
+                          "total": t4 - t0}
+        if self.cfg.screenshots:
+            info["screenshot"] = self._screenshot(*self.cfg.screenshot_size, f"act_{self.actions:05d}")
+        info.update(out)
+        return info
+
+    @command(PoseArgs)
+    def collision_check(self, args: PoseArgs) -> dict[str, Any]:
+        """P1 only: the collision class of an action pose holding a block (nothing moves)."""
+        q = np.clip(np.asarray(args.action), -1, 1) * ACTION_SPAN
+        res = self.cell.check(q)
+        return {"collision": res.cls, "collision_hits": list(res.hits), "joints": q.tolist()}
+
+    @command(PoseArgs)
+    def plan(self, args: PoseArgs) -> dict[str, Any]:
+        """P2 only: a path from home to an action pose (nothing moves); the path in joint space."""
+        q = np.clip(np.asarray(args.action), -1, 1) * ACTION_SPAN
+        res = self.cell.check(q)
+        if not res.free:
+            return {"collision": res.cls, "solved": False, "path": []}
+        out = self._plan(q, keep_path=True)
+        out["collision"] = "none"
+        return out
+
+    @command(NoArgs)
+    def state(self, args: NoArgs) -> dict[str, Any]:
+        """Block poses, height field, tower height and tip; the cell's geometry."""
+        out = self._measure(None)
+        out["blocks"] = world.body_poses(self.client, self.blocks)
+        out["home"] = list(self.cell_spec.home)
+        out["field"] = {"center_xy": self.field.center_xy, "size_xy": self.field.size_xy, "cells": self.field.cells}
+        return out
+
+    @command(ScreenshotArgs)
+    def screenshot(self, args: ScreenshotArgs) -> dict[str, Any]:
+        """Render the cell (TinyRenderer) into a PNG in the session directory."""
+        self.shots += 1
+        name = self._screenshot(args.width, args.height, f"shot_{self.shots:05d}")
+        return {"file": name, "width": args.width, "height": args.height}
+
+    # ------------------------------------------------------------------ steps
+    def _plan(self, q: np.ndarray, *, keep_path: bool = False) -> dict[str, Any]:
+        s = self.cell_spec
+        home = np.asarray(s.home)
+        t0 = time.perf_counter()
+        if self.cfg.plan_direct_first and self._segment_free(home, q):
+            path = np.stack([home, q])
+            out: dict[str, Any] = {"planner": self.cfg.planner, "direct": True, "solved": True, "iterations": 0}
+        else:
+            res = plan(self.cfg.planner, s.planning_lower, s.planning_upper, home, q, self.cell.is_valid,
+                       max_iterations=self.cfg.plan_max_iterations, timeout=self.cfg.plan_timeout_s,
+                       resolution=self.cfg.plan_resolution, seed=(self.seed * 1_000_003 + self.actions) & 0xFFFFFFFF,
+                       range=self.cfg.plan_range, connection_range=self.cfg.plan_connection_range)
+            path = res.path
+            out = {"planner": res.planner, "direct": False, "solved": res.solved, "iterations": res.iterations}
+        out["waypoints"] = len(path)
+        out["seconds"] = time.perf_counter() - t0
+        if keep_path:
+            out["path"] = path.tolist()
+        return out
+
+    def _segment_free(self, a: np.ndarray, b: np.ndarray) -> bool:
+        """Check the straight joint segment at the planner's resolution, coarse-to-fine (bisection order)."""
+        extent = float(np.linalg.norm(np.subtract(self.cell_spec.planning_upper, self.cell_spec.planning_lower)))
+        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / (self.cfg.plan_resolution * extent)))
+        return all(self.cell.is_valid(a + (b - a) * (k / n)) for k in _bisection_order(n))
+
+    def _drop(self, q: np.ndarray, tcp_pos: np.ndarray, tcp_quat: np.ndarray) -> tuple[np.ndarray, dict, bool]:
+        c, s = self.client, self.cell_spec
+        self._robot_to(q, s.grip_open)
+        body = world.create_block(c, self.block_spec, tcp_pos.tolist(), tcp_quat.tolist())
+        self.blocks.append(body)
+        max_steps = math.ceil(self.cfg.max_sim_time_s / world.TIME_STEP)
+        skipped, fall_steps = 0.0, 0
+        if self.cfg.analytic_fall:
+            skipped, fall_steps = fall_until_near(c, body, [self.table, self.floor, self.source, *self.blocks[:-1]],
+                                                  self.arm.gripper_ids)
+        rest = world.step_until_rest(c, self.blocks, max_steps=max(1, max_steps - fall_steps),
+                                     check_every=4, quiet_checks=self.cfg.rest_checks, min_steps=8)
+        pose = world.body_poses(c, [body])[0]
+        touching = self.arm.touching(self.blocks)
+        stuck = body in touching
+        self._robot_to(s.home, s.grip_open)
+        extra = 0
+        if stuck:
+            p.removeBody(body, physicsClientId=c)
+            self.blocks.remove(body)
+        if touching - {body}:
+            # blocks leaning on the arm follow gravity once it has gone home
+            extra = world.step_until_rest(c, self.blocks, max_steps=max_steps, check_every=4,
+                                          quiet_checks=self.cfg.rest_checks).steps
+        self._sync_cell()
+        if self.cfg.sleep_at_rest and rest.rested:
+            for b in self.blocks:
+                # resting bodies sleep until something touches them (Bullet wakes the island on contact)
+                p.changeDynamics(b, -1, activationState=p.ACTIVATION_STATE_SLEEP, physicsClientId=c)
+        physics = {"steps": rest.steps + extra + fall_steps, "rested": rest.rested, "fall_skipped_m": skipped,
+                   "sim_time_s": (rest.steps + extra + fall_steps) * world.TIME_STEP}
+        return pose, physics, stuck
+
+    # ------------------------------------------------------------------ measurement
+    def _tower(self) -> tuple[float, np.ndarray]:
+        """Tower height (top of the highest block above the table top, 0 without blocks) and its tip
+        ``(3,)``: the top centre of the highest block, or the play field centre on the table."""
+        best, tip = 0.0, np.array([*self.field.center_xy, 0.0])
+        for body in self.blocks:
+            lo, hi = p.getAABB(body, physicsClientId=self.client)
+            if hi[2] > best and lo[2] > -0.05:
+                pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
+                best, tip = float(hi[2]), np.array([pos[0], pos[1], hi[2]])
+        return best, tip
+
+    def _on_block(self) -> bool:
+        """Whether the last dropped block rests on another block and not on the table."""
+        if not self.blocks:
+            return False
+        body = self.blocks[-1]
+        others = {pt[2] for pt in p.getContactPoints(bodyA=body, physicsClientId=self.client)}
+        return self.table not in others and bool(others & set(self.blocks[:-1]))
+
+    def _measure(self, height_before: float | None) -> dict[str, Any]:
+        h, tip = self._tower()
+        return {
+            "height_field": height_field(self.client, self.field, ignore=self.arm.ids),
+            "tower_height": h,
+            "tower_height_after": h,
+            "tower_tip": tip.tolist(),
+            "block_count": len(self.blocks),
+        }
+
+    def _screenshot(self, width: int, height: int, stem: str) -> str:
+        cam = Camera(eye=(-2.6, -1.8, 1.7), target=(-0.5, 0.0, 0.3))
+        path = save_png(render_rgb(self.client, cam, width, height), self.session_dir / f"{stem}.png")
+        return path.name
+
+    def check_health(self) -> str | None:
+        return world.fault_reason(world.body_poses(self.client, self.blocks), self.bounds_min, self.bounds_max)
+
+    def close(self) -> None:
+        world.disconnect(self.client)
+        self.cell.close()
+
+
+def _bisection_order(n: int) -> list[int]:
+    """Indices 1..n, coarse first (n, n/2, n/4, 3n/4, ...), as OMPL's discrete motion validator checks."""
+    order, seen = [n], {n}
+    step = n
+    while step > 1:
+        step = max(1, step // 2)
+        for k in range(step, n, step):
+            if k not in seen:
+                seen.add(k)
+                order.append(k)
+    return order
+
+
