@@ -8,6 +8,7 @@ errors -- to JSON ``{"error": code, "detail": text}``.
 
 from __future__ import annotations
 
+import json
 import logging
 import time
 import uuid
@@ -21,6 +22,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse, PlainTextResponse
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import compile_path
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from services.config import ServiceSettings
@@ -37,7 +39,15 @@ class OrjsonResponse(JSONResponse):
     """JSON via orjson (numpy arrays allowed). For hot routes that return plain dicts."""
 
     def render(self, content: Any) -> bytes:
-        return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS)
+        try:
+            return orjson.dumps(content, option=orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS)
+        except TypeError:  # e.g. an integer beyond 64 bits echoed from a request: the slow path, never a crash
+            return json.dumps(content, default=_jsonable).encode()
+
+
+def _jsonable(value: Any) -> Any:
+    tolist = getattr(value, "tolist", None)
+    return tolist() if callable(tolist) else str(value)
 
 
 def error_response(status: int, code: str, detail: Any, **extra: Any) -> OrjsonResponse:
@@ -125,6 +135,19 @@ class _BodyTooLarge(Exception):
     pass
 
 
+_HTTP_METHODS = {"get", "put", "post", "delete", "options", "head", "patch", "trace"}
+
+
+def _allowed_methods(request: Request) -> list[str]:
+    """Methods of every documented operation whose path template matches the request's path (several routes may
+    share a path). Read from the app's OpenAPI paths, which FastAPI builds once and caches."""
+    methods: set[str] = set()
+    for template, operations in request.app.openapi().get("paths", {}).items():
+        if compile_path(template)[0].match(request.url.path):
+            methods |= {m.upper() for m in operations if m in _HTTP_METHODS}
+    return sorted(methods)
+
+
 def create_app(
     *,
     title: str,
@@ -165,9 +188,14 @@ def create_app(
         return error_response(422, "validation_error", _describe_validation(exc))
 
     @app.exception_handler(StarletteHTTPException)
-    async def _http(_: Request, exc: StarletteHTTPException) -> JSONResponse:
+    async def _http(request: Request, exc: StarletteHTTPException) -> JSONResponse:
         code = {404: "not_found", 405: "method_not_allowed"}.get(exc.status_code, "http_error")
-        return error_response(exc.status_code, code, exc.detail, )
+        resp = error_response(exc.status_code, code, exc.detail)
+        resp.headers.update(exc.headers or {})
+        allowed = _allowed_methods(request) if exc.status_code == 405 else []
+        if allowed:  # RFC 9110: Allow lists every method of the path, not just the one route's that answered
+            resp.headers["Allow"] = ", ".join(allowed)
+        return resp
 
     @app.exception_handler(Exception)
     async def _unexpected(_: Request, exc: Exception) -> JSONResponse:
@@ -184,5 +212,5 @@ def serve(app: FastAPI | str, settings: ServiceSettings) -> None:
 
     uvicorn.run(
         app, host=settings.host, port=settings.port, loop="uvloop", http="httptools",
-        log_level=settings.log_level.lower(), access_log=False, ws="websockets",
+        log_level=settings.log_level.lower(), access_log=False, ws="websockets-sansio",
     )

@@ -66,6 +66,11 @@ class Scene:
         method_name, _, _ = self.commands[command_name]
         return getattr(self, method_name)(args)
 
+    @command(NoArgs)
+    def ping(self, args: NoArgs) -> dict[str, Any]:
+        """A no-op round trip (every scene has it)."""
+        return {"pong": True}
+
     def check_health(self) -> str | None:
         """Return a reason when the simulation is faulty (NaN, bodies flying off), else ``None``.
 

@@ -1,0 +1,1 @@
+"""The instance manager: starts, watches and ends one simulation worker per training session."""

@@ -1,0 +1,25 @@
+"""``GET /events``: lifecycle and watchdog events, newest last."""
+
+from __future__ import annotations
+
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Query
+
+from instance_manager.api.deps import SupervisorDep
+from instance_manager.models import EventsOut
+
+router = APIRouter(tags=["events"])
+
+
+@router.get("/events", response_model=EventsOut, summary="Lifecycle and watchdog events after `since`")
+async def list_events(
+    sup: SupervisorDep,
+    since: Annotated[int, Query(ge=0, description="return events with seq above this")] = 0,
+    limit: Annotated[int, Query(ge=1, le=10_000)] = 1000,
+    instance: Annotated[str | None, Query(max_length=64)] = None,
+) -> dict[str, Any]:
+    events = sup.events.since(since, 10_000 if instance else limit)
+    if instance:
+        events = [e for e in events if e.get("instance") == instance][-limit:]
+    return {"events": events, "last_seq": events[-1]["seq"] if events else since}

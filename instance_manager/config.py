@@ -1,0 +1,69 @@
+"""Settings of the instance manager (environment variables ``DEEPBUILDER_MANAGER_*``)."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from pydantic import AliasChoices, Field
+
+from services.config import ServiceSettings
+
+
+def _f(default: Any, name: str, **kw: Any) -> Any:
+    """A field read from ``DEEPBUILDER_MANAGER_<NAME>`` (or its plain name when built in code)."""
+    return Field(default, validation_alias=AliasChoices(f"DEEPBUILDER_MANAGER_{name.upper()}", name), **kw)
+
+
+def _default_data_dir() -> Path:
+    return Path(tempfile.gettempdir()) / f"deepbuilder-{os.getuid()}" / "instance_manager"
+
+
+class Settings(ServiceSettings):
+    port: int = _f(8000, "port")
+    #: where pid files, worker logs and the sessions' screenshots live
+    data_dir: Path = _f(_default_data_dir(), "data_dir")
+    #: extra scenes, ``{"name": "module:Class"}`` (test-only scenes), added to the built-in ones
+    extra_scenes: dict[str, str] = _f({}, "extra_scenes")
+
+    # capacity
+    max_instances: int = _f(4, "max_instances", ge=1, le=256)
+    memory_budget_mb: float = _f(8192.0, "memory_budget_mb", gt=0)
+    #: what a new worker is assumed to need when checking the memory budget
+    worker_rss_estimate_mb: float = _f(120.0, "worker_rss_estimate_mb", ge=0)
+
+    # watchdog
+    worker_rss_limit_mb: float = _f(1024.0, "worker_rss_limit_mb", gt=0)
+    heartbeat_interval_s: float = _f(0.5, "heartbeat_interval_s", gt=0)
+    heartbeat_timeout_s: float = _f(5.0, "heartbeat_timeout_s", gt=0)
+    watchdog_interval_s: float = _f(0.25, "watchdog_interval_s", gt=0)
+    #: a worker that ends sooner than this after RUNNING counts as a failed start
+    min_uptime_s: float = _f(2.0, "min_uptime_s", ge=0)
+    #: N: after this many failures in a row the instance goes FATAL
+    max_failures: int = _f(3, "max_failures", ge=1)
+    backoff_initial_s: float = _f(0.5, "backoff_initial_s", ge=0)
+    backoff_max_s: float = _f(10.0, "backoff_max_s", ge=0)
+
+    # processes and calls
+    start_timeout_s: float = _f(30.0, "start_timeout_s", gt=0)
+    stop_grace_s: float = _f(2.0, "stop_grace_s", ge=0)
+    call_timeout_s: float = _f(60.0, "call_timeout_s", gt=0)
+    max_call_timeout_s: float = _f(600.0, "max_call_timeout_s", gt=0)
+    #: calls waiting for (or running on) one instance; one more gets 429
+    queue_limit: int = _f(8, "queue_limit", ge=1)
+    #: events kept for ``GET /events``
+    event_capacity: int = _f(10_000, "event_capacity", ge=10)
+
+    @property
+    def run_dir(self) -> Path:
+        return self.data_dir / "run"
+
+    @property
+    def sessions_dir(self) -> Path:
+        return self.data_dir / "sessions"
+
+    @property
+    def logs_dir(self) -> Path:
+        return self.data_dir / "logs"

@@ -1,0 +1,48 @@
+"""Wiring of the instance manager: ``create_app(settings)`` and ``main()``."""
+
+from __future__ import annotations
+
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from typing import Any
+
+from fastapi import FastAPI
+
+from instance_manager.api.routes import events, instances, scenes
+from instance_manager.config import Settings
+from instance_manager.supervisor import Supervisor
+from services.app import create_app as kit_create_app
+from services.app import serve
+from services.logging import configure_logging
+
+VERSION = "0.1.0"
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+    supervisor = Supervisor(settings)
+
+    @asynccontextmanager
+    async def lifespan(_: FastAPI) -> AsyncIterator[None]:
+        await supervisor.startup()
+        try:
+            yield
+        finally:
+            await supervisor.shutdown()
+
+    async def health() -> dict[str, Any]:
+        return supervisor.health()
+
+    app = kit_create_app(
+        title="instance_manager", version=VERSION, settings=settings,
+        routers=[scenes.router, instances.router, events.router], lifespan=lifespan, health=health,
+        description="Starts, watches and kills one pybullet simulation worker per training session.",
+    )
+    app.state.supervisor = supervisor
+    return app
+
+
+def main() -> None:
+    settings = Settings()
+    configure_logging(settings.log_level)
+    serve(create_app(settings), settings)

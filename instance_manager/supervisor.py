@@ -1,0 +1,165 @@
+"""The supervisor: the table of instances, capacity, reuse by session, the watchdog loop,
+leftover clean-up on start and a clean stop (no worker left behind)."""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import time
+import uuid
+from typing import Any
+
+from instance_manager.config import Settings
+from instance_manager.errors import CapacityExceeded, ConfigMismatch
+from instance_manager.events import EventLog
+from instance_manager.instance import Instance
+from instance_manager.lifecycle import LIVE, State
+from services.errors import InvalidInput, NotFound
+from services.process import end_leftovers
+from services.worker.scenes import BUILTIN_SCENES, load_scene_class, resolve
+from services.worker.scenes.base import Scene
+
+logger = logging.getLogger(__name__)
+
+
+class Supervisor:
+    def __init__(self, settings: Settings) -> None:
+        self.settings = settings
+        self.registry: dict[str, str] = {**BUILTIN_SCENES, **settings.extra_scenes}
+        self.events = EventLog(settings.event_capacity)
+        self.instances: dict[str, Instance] = {}
+        self._create_lock = asyncio.Lock()
+        self._watchdog: asyncio.Task[None] | None = None
+
+    # ------------------------------------------------------------------ life of the manager
+    async def startup(self) -> None:
+        for d in (self.settings.run_dir, self.settings.sessions_dir, self.settings.logs_dir):
+            d.mkdir(parents=True, exist_ok=True)
+        left = await asyncio.to_thread(end_leftovers, self.settings.run_dir)
+        if left:
+            self.events.add("leftovers", f"ended {len(left)} worker(s) left by an earlier manager", pids=left)
+        self._watchdog = asyncio.get_running_loop().create_task(self._watch_loop())
+
+    async def shutdown(self) -> None:
+        if self._watchdog is not None:
+            self._watchdog.cancel()
+            with contextlib.suppress(asyncio.CancelledError):
+                await self._watchdog
+        await asyncio.gather(*(inst.stop("manager stopping") for inst in self.instances.values()),
+                             return_exceptions=True)
+
+    async def _watch_loop(self) -> None:
+        interval = self.settings.watchdog_interval_s
+        while True:
+            await asyncio.sleep(interval)
+            now = time.monotonic()
+            for inst in list(self.instances.values()):
+                try:
+                    verdict = inst.watch(now)
+                except Exception:
+                    logger.exception("watchdog look at %s failed", inst.id)
+                    continue
+                if verdict is not None:
+                    kind, reason = verdict
+                    asyncio.get_running_loop().create_task(inst.replace(reason, kind))
+
+    # ------------------------------------------------------------------ scenes
+    def scene_class(self, name: str) -> type[Scene]:
+        return resolve(name, self.registry)
+
+    def describe_scenes(self) -> dict[str, Any]:
+        scenes, unavailable = [], []
+        for name, target in sorted(self.registry.items()):
+            try:
+                info = load_scene_class(target).describe()
+            except Exception as exc:
+                logger.warning("scene %s (%s) cannot be loaded: %s", name, target, exc)
+                unavailable.append({"name": name, "target": target, "error": f"{type(exc).__name__}: {exc}"})
+                continue
+            scenes.append({**info, "name": name})
+        return {"scenes": scenes, "unavailable": unavailable}
+
+    # ------------------------------------------------------------------ instances
+    def get(self, instance_id: str) -> Instance:
+        try:
+            return self.instances[instance_id]
+        except KeyError:
+            raise NotFound(f"expected an instance id in {sorted(self.instances)}, got {instance_id!r}",
+                           code="unknown_instance") from None
+
+    def all(self) -> list[Instance]:
+        return list(self.instances.values())
+
+    def _check_capacity(self) -> None:
+        s = self.settings
+        live = [i for i in self.instances.values() if i.state in LIVE]
+        if len(live) >= s.max_instances:
+            raise CapacityExceeded(f"instance limit reached: expected at most {s.max_instances} live instances "
+                                   f"(max_instances), got {len(live)} already")
+        used = sum(i.rss_bytes for i in live) / 2**20
+        if used + s.worker_rss_estimate_mb > s.memory_budget_mb:
+            raise CapacityExceeded(f"memory budget reached: workers use {used:.0f} MB, a new one needs about "
+                                   f"{s.worker_rss_estimate_mb:.0f} MB, budget {s.memory_budget_mb:.0f} MB "
+                                   "(memory_budget_mb)")
+
+    async def create(self, session: str, scene: str, config: dict[str, Any]) -> tuple[Instance, bool]:
+        """Start an instance, or return the session's live one of that scene: ``(instance, created)``."""
+        cls = self.scene_class(scene)
+        try:
+            checked = cls.Config.model_validate(config).model_dump(mode="json")
+        except Exception as exc:
+            raise InvalidInput(f"config of scene {scene!r} is invalid: {exc}", code="invalid_config") from None
+        inst: Instance | None = None
+        async with self._create_lock:
+            live = self._live_of(session, scene)
+            if live is None:
+                inst = self._register(session, scene, cls, checked)
+        if live is not None or inst is None:
+            assert live is not None
+            if live.config != checked:
+                raise ConfigMismatch(
+                    f"session {session!r} already has instance {live.id} of {scene!r} with config "
+                    f"{live.config}, got {checked}; delete it first", extra={"instance": live.id})
+            if live.state == State.STARTING:  # another request is starting it: wait for the same outcome
+                with contextlib.suppress(TimeoutError):
+                    await asyncio.wait_for(live.running.wait(), self.settings.start_timeout_s)
+            return live, False
+        await inst.start()
+        return inst, True
+
+    def _live_of(self, session: str, scene: str) -> Instance | None:
+        for inst in self.instances.values():
+            if inst.session == session and inst.scene_name == scene and (inst.state in LIVE or inst.generation == 0):
+                return inst  # generation 0: registered, its start not yet begun
+        return None
+
+    def _register(self, session: str, scene: str, cls: type[Scene], checked: dict[str, Any]) -> Instance:
+        """Add a new instance, replacing the session's dead one of that scene."""
+        for stale_id in [i.id for i in self.instances.values() if i.session == session and i.scene_name == scene]:
+            self.instances.pop(stale_id)
+        self._check_capacity()
+        inst = Instance(uuid.uuid4().hex[:12], session, scene, self.registry[scene], cls, checked,
+                        self.settings, self.events.add)
+        self.instances[inst.id] = inst
+        return inst
+
+    async def delete(self, instance_id: str) -> Instance:
+        inst = self.get(instance_id)
+        await inst.stop("killed on request")
+        self.instances.pop(instance_id, None)
+        return inst
+
+    async def delete_all(self) -> list[Instance]:
+        insts = list(self.instances.values())
+        await asyncio.gather(*(i.stop("killed on request (all)") for i in insts))
+        for i in insts:
+            self.instances.pop(i.id, None)
+        return insts
+
+    def health(self) -> dict[str, Any]:
+        states: dict[str, int] = {}
+        for inst in self.instances.values():
+            states[inst.state.value] = states.get(inst.state.value, 0) + 1
+        return {"instances": len(self.instances), "states": states,
+                "fatal": states.get(State.FATAL.value, 0)}

@@ -1,0 +1,76 @@
+"""The 12 x 12 height field over the play field, measured by casting rays straight down.
+
+``heights[i, j]`` is the height (metres above the table top) of the highest surface under
+the centre of cell ``(i, j)``: ``i`` counts along x, ``j`` along y, both from the field's
+minimum corner. Rays that hit nothing (or only ignored bodies) give 0.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+
+@dataclass(frozen=True)
+class PlayField:
+    """A rectangle on the table split into ``cells`` (nx, ny) cells; heights are relative to ``table_z``."""
+
+    center_xy: tuple[float, float] = (0.0, 0.0)
+    size_xy: tuple[float, float] = (1.2, 1.2)
+    cells: tuple[int, int] = (12, 12)
+    table_z: float = 0.0
+    #: rays start this high above the table (above anything that can stand on it)
+    ray_height: float = 3.0
+
+    def cell_centers(self) -> np.ndarray:
+        """Return ``centers : (nx, ny, 2) float``, the x, y of each cell centre."""
+        nx, ny = self.cells
+        x0 = self.center_xy[0] - self.size_xy[0] / 2
+        y0 = self.center_xy[1] - self.size_xy[1] / 2
+        xs = x0 + (np.arange(nx) + 0.5) * (self.size_xy[0] / nx)
+        ys = y0 + (np.arange(ny) + 0.5) * (self.size_xy[1] / ny)
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        return np.stack([gx, gy], axis=-1)
+
+    def contains(self, x: float, y: float) -> bool:
+        return (abs(x - self.center_xy[0]) <= self.size_xy[0] / 2
+                and abs(y - self.center_xy[1]) <= self.size_xy[1] / 2)
+
+
+def height_field(client: int, field: PlayField, *, ignore: Iterable[int] = (), max_passes: int = 4) -> np.ndarray:
+    """Return ``heights : (nx, ny) float64`` of the highest surface under each cell centre.
+
+    Bodies in ``ignore`` (a robot arm hanging over the field) are looked through: a ray that
+    hits one of their links is cast again from just below that link's bounding box, up to
+    ``max_passes`` times.
+    """
+    ignored = set(ignore)
+    centers = field.cell_centers().reshape(-1, 2)
+    n = len(centers)
+    top = field.table_z + field.ray_height
+    bottom = field.table_z - 0.01
+    start_z = np.full(n, top)
+    heights = np.zeros(n)
+    todo = np.arange(n)
+    for _ in range(max_passes):
+        if todo.size == 0:
+            break
+        froms = [(float(centers[k, 0]), float(centers[k, 1]), float(start_z[k])) for k in todo]
+        tos = [(float(centers[k, 0]), float(centers[k, 1]), bottom) for k in todo]
+        hits = p.rayTestBatch(froms, tos, physicsClientId=client)
+        again = []
+        for k, hit in zip(todo, hits, strict=True):
+            body, link, pos = hit[0], hit[1], hit[3]
+            if body < 0:
+                continue
+            if body in ignored:
+                aabb_min, _ = p.getAABB(body, link, physicsClientId=client)
+                start_z[k] = min(pos[2], aabb_min[2]) - 1e-4
+                again.append(k)
+                continue
+            heights[k] = max(0.0, pos[2] - field.table_z)
+        todo = np.asarray(again, dtype=np.int64)
+    return heights.reshape(field.cells)

@@ -1,0 +1,193 @@
+"""The instance routes against a real manager process and real workers."""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from collections.abc import Iterator
+
+import psutil
+import pytest
+
+from tests.instance_manager.conftest import AUTH, Manager
+
+
+@pytest.fixture(autouse=True)
+def _clean(manager: Manager) -> Iterator[None]:
+    yield
+    manager.client.delete("/instances", headers=AUTH)
+
+
+def test_scenes_lists_builtin_and_test_scenes_with_schemas(manager: Manager) -> None:
+    body = manager.client.get("/scenes").json()
+    names = {s["name"]: s for s in body["scenes"]}
+    assert {"block_drop", "crashy"} <= set(names)
+    drop = names["block_drop"]
+    assert set(drop["commands"]) >= {"reset", "drop", "state", "screenshot", "ping"}
+    assert "pose" in drop["commands"]["drop"]["args_schema"]["properties"]
+    assert "block_mass" in drop["config_schema"]["properties"]
+    unavailable = {u["name"] for u in body["unavailable"]}
+    assert not unavailable & set(names)
+
+
+def test_start_returns_running_instance_with_live_pid(manager: Manager) -> None:
+    r = manager.client.post("/instances", json={"session": "s-start", "scene": "crashy"})
+    assert r.status_code == 201
+    info = r.json()
+    assert info["state"] == "RUNNING" and info["generation"] == 1 and info["restarts"] == 0
+    assert psutil.pid_exists(info["pid"])
+    assert info["pid"] in manager.worker_pids()
+    got = manager.call(info["id"], "echo", {"value": [1, 2.5, "x"]})
+    assert got.status_code == 200
+    assert got.json() == {"id": info["id"], "generation": 1,
+                          "content": {"value": [1, 2.5, "x"], "pid": info["pid"], "calls": 1}}
+
+
+def test_list_and_get_show_state_and_resources(manager: Manager) -> None:
+    a = manager.start("s-list-a")
+    b = manager.start("s-list-b")
+    listed = {i["id"]: i for i in manager.client.get("/instances").json()["instances"]}
+    assert {a["id"], b["id"]} <= set(listed)
+    info = manager.wait_for(a["id"], lambda i: i["rss_bytes"] > 0 and i["last_heartbeat_age_s"] is not None)
+    assert info["session"] == "s-list-a" and info["scene"] == "crashy"
+    assert info["last_heartbeat_age_s"] < 0.75 and info["uptime_s"] > 0
+    assert manager.client.get("/instances/nope").status_code == 404
+
+
+def test_same_session_and_scene_reuses_the_live_instance(manager: Manager) -> None:
+    first = manager.client.post("/instances", json={"session": "s-reuse", "scene": "crashy"})
+    again = manager.client.post("/instances", json={"session": "s-reuse", "scene": "crashy"})
+    assert first.status_code == 201 and again.status_code == 200
+    assert again.json()["id"] == first.json()["id"] and again.json()["pid"] == first.json()["pid"]
+    other = manager.client.post("/instances", json={"session": "s-reuse", "scene": "block_drop"})
+    assert other.status_code == 201 and other.json()["id"] != first.json()["id"]
+    clash = manager.client.post("/instances", json={"session": "s-reuse", "scene": "crashy",
+                                                    "config": {"label": "different"}})
+    assert clash.status_code == 409 and clash.json()["error"] == "config_mismatch"
+
+
+def test_kill_one_needs_token_and_ends_the_process(manager: Manager) -> None:
+    info = manager.start("s-kill")
+    assert manager.client.delete(f"/instances/{info['id']}").status_code == 401
+    assert manager.client.delete(f"/instances/{info['id']}", headers={"Authorization": "Bearer bad"}).status_code == 401
+    r = manager.client.delete(f"/instances/{info['id']}", headers=AUTH)
+    assert r.status_code == 200 and r.json()["state"] == "EXITED"
+    assert info["pid"] not in manager.worker_pids()
+    assert manager.client.get(f"/instances/{info['id']}").status_code == 404
+    assert any(e["kind"] == "exited" for e in manager.events(info["id"]))
+
+
+def test_kill_all_ends_every_worker(manager: Manager) -> None:
+    pids = {manager.start(f"s-all-{k}")["pid"] for k in range(3)}
+    assert pids <= set(manager.worker_pids())
+    r = manager.client.delete("/instances", headers=AUTH)
+    assert r.status_code == 200 and len(r.json()["instances"]) == 3
+    assert not pids & set(manager.worker_pids())
+    assert manager.client.get("/instances").json()["instances"] == []
+
+
+def test_restart_gives_a_fresh_process_and_the_old_generation_gets_409(manager: Manager) -> None:
+    info = manager.start("s-restart")
+    manager.call(info["id"], "echo")
+    assert manager.client.post(f"/instances/{info['id']}/restart").status_code == 401
+    r = manager.client.post(f"/instances/{info['id']}/restart", headers=AUTH)
+    assert r.status_code == 200
+    new = r.json()
+    assert new["state"] == "RUNNING" and new["generation"] == 2 and new["restarts"] == 1
+    assert new["pid"] != info["pid"] and not psutil.pid_exists(info["pid"])
+    stale = manager.call(info["id"], "echo", generation=1)
+    assert stale.status_code == 409 and stale.json()["generation"] == 2
+    fresh = manager.call(info["id"], "echo", generation=2)
+    assert fresh.status_code == 200 and fresh.json()["content"]["calls"] == 1  # a fresh world
+
+
+def test_worker_exception_comes_back_with_traceback_and_worker_survives(manager: Manager) -> None:
+    info = manager.start("s-boom")
+    r = manager.call(info["id"], "boom")
+    assert r.status_code == 502
+    err = r.json()
+    assert err["worker_error"]["type"] == "ZeroDivisionError"
+    assert "boom on request" in err["worker_error"]["traceback"] and "Traceback" in err["worker_error"]["traceback"]
+    r = manager.call(info["id"], "unserialisable")
+    assert r.status_code == 502 and r.json()["worker_error"]["type"] == "TypeError"
+    ok = manager.call(info["id"], "echo", {"value": 1})
+    assert ok.status_code == 200 and ok.json()["content"]["pid"] == info["pid"]
+
+
+@pytest.mark.parametrize(
+    ("body", "status", "code"),
+    [
+        ({"session": "s-bad", "scene": "no_such_scene"}, 404, "unknown_scene"),
+        ({"session": "../etc", "scene": "crashy"}, 422, "validation_error"),
+        ({"session": "s-bad", "scene": "crashy", "config": {"nope": 1}}, 422, "invalid_config"),
+        ({"session": "s-bad", "scene": "block_drop", "config": {"block_mass": -1}}, 422, "invalid_config"),
+        ({"session": "s-bad", "scene": "crashy", "extra": 1}, 422, "validation_error"),
+        ({"scene": "crashy"}, 422, "validation_error"),
+    ],
+)
+def test_bad_create_bodies_get_4xx(manager: Manager, body: dict[str, object], status: int, code: str) -> None:
+    r = manager.client.post("/instances", json=body)
+    assert r.status_code == status, r.text
+    assert r.json()["error"] == code and r.json()["detail"]
+
+
+def test_bad_calls_get_4xx_and_break_nothing(manager: Manager) -> None:
+    info = manager.start("s-badcall")
+    iid = info["id"]
+    post = manager.client.post
+    cases = [
+        (post(f"/instances/{iid}/call", content=b"{not json"), 422, "malformed_json"),
+        (post(f"/instances/{iid}/call", content=b"[1, 2]"), 422, "validation_error"),
+        (post(f"/instances/{iid}/call", json={"args": {}}), 422, "validation_error"),
+        (post(f"/instances/{iid}/call", json={"command": "echo", "surprise": 1}), 422, "validation_error"),
+        (post(f"/instances/{iid}/call", json={"command": "nope"}), 404, "unknown_command"),
+        (post(f"/instances/{iid}/call", json={"command": "hang", "args": {"seconds": "long"}}), 422, "invalid_args"),
+        (post(f"/instances/{iid}/call", json={"command": "echo", "args": {"zzz": 1}}), 422, "invalid_args"),
+        (post(f"/instances/{iid}/call", json={"command": "echo", "timeout_s": -1}), 422, "validation_error"),
+        (post("/instances/unknown/call", json={"command": "echo"}), 404, "unknown_instance"),
+        (post(f"/instances/{iid}/call", content=b"x" * (9 * 2**20)), 413, "payload_too_large"),
+    ]
+    for r, status, code in cases:
+        assert r.status_code == status, (r.status_code, r.text)
+        assert r.json()["error"] == code and r.json()["detail"]
+    assert manager.client.get("/events", params={"since": -1}).status_code == 422
+    assert manager.client.delete("/instances/nope", headers=AUTH).status_code == 404
+    assert manager.client.post("/instances/nope/restart", headers=AUTH).status_code == 404
+    assert manager.client.get("/instances/nope/images").status_code == 404
+    bad_create = manager.client.post("/instances", content=b"{oops", headers={"content-type": "application/json"})
+    assert bad_create.status_code == 422 and bad_create.json()["error"] == "validation_error"
+    ok = manager.call(iid, "echo", {"value": "still here"})
+    assert ok.status_code == 200 and ok.json()["content"]["pid"] == info["pid"]
+    assert manager.client.get(f"/instances/{iid}").json()["restarts"] == 0
+
+
+def test_block_drop_through_the_manager_and_images_zip(manager: Manager) -> None:
+    info = manager.start("s-images", "block_drop", {"block_mass": 0.3})
+    iid = info["id"]
+    assert manager.call(iid, "reset", {"seed": 3}).status_code == 200
+    r = manager.call(iid, "drop", {"pose": {"position": [0.0, 0.0, 0.1]}})
+    assert r.status_code == 200 and r.json()["content"]["rested"]
+    bad = manager.call(iid, "drop", {"pose": {"position": [0.0, 0.0, 0.02]}})  # inside the table
+    assert bad.status_code == 422 and "overlaps" in bad.json()["detail"]
+    for name in ("a", "b"):
+        assert manager.call(iid, "screenshot", {"width": 64, "height": 48, "name": name}).status_code == 200
+    assert manager.call(iid, "screenshot", {"name": "../../evil"}).status_code == 422
+    z = manager.client.get(f"/instances/{iid}/images")
+    assert z.status_code == 200 and z.headers["content-type"] == "application/zip"
+    with zipfile.ZipFile(io.BytesIO(z.content)) as zf:
+        assert sorted(zf.namelist()) == ["a.png", "b.png"]
+        assert zf.read("a.png")[:8] == b"\x89PNG\r\n\x1a\n"
+    z = manager.client.get(f"/instances/{iid}/images", params={"clear": True})
+    assert len(zipfile.ZipFile(io.BytesIO(z.content)).namelist()) == 2
+    z = manager.client.get(f"/instances/{iid}/images")
+    assert zipfile.ZipFile(io.BytesIO(z.content)).namelist() == []
+
+
+def test_events_since_filters_and_orders(manager: Manager) -> None:
+    last = manager.client.get("/events").json()["last_seq"]
+    info = manager.start("s-events")
+    events = manager.client.get("/events", params={"since": last}).json()["events"]
+    kinds = [e["kind"] for e in events if e["instance"] == info["id"]]
+    assert kinds[:2] == ["starting", "running"]
+    seqs = [e["seq"] for e in events]
+    assert seqs == sorted(seqs) and all(s > last for s in seqs)

@@ -1,0 +1,65 @@
+"""The manager's own life: a clean stop leaves no worker; a killed manager takes its workers
+with it (parent-death signal); a new manager ends workers left in its run directory."""
+
+from __future__ import annotations
+
+import signal
+import time
+from pathlib import Path
+from typing import Any
+
+import psutil
+import pytest
+
+from services.process import spawn_worker
+from tests.instance_manager.conftest import Manager
+
+
+def _gone(pids: list[int], timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        alive = [p for p in pids if psutil.pid_exists(p) and psutil.Process(p).status() != psutil.STATUS_ZOMBIE]
+        if not alive:
+            return True
+        time.sleep(0.05)
+    return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_manager_stop_leaves_no_worker_processes(fresh_manager: Any, sig: int) -> None:
+    m: Manager = fresh_manager()
+    pids = [m.start(f"s-stop-{k}", "block_drop" if k == 0 else "crashy")["pid"] for k in range(3)]
+    assert sorted(pids) == sorted(m.worker_pids())
+    assert m.stop(sig) in (0, -sig)  # uvicorn re-raises the signal after its graceful shutdown
+    assert "Application shutdown complete" in m.log.read_text()
+    assert _gone(pids), f"workers left: {m.worker_pids()}"
+    assert list((m.data_dir / "run").glob("*.pid")) == []
+
+
+def test_killed_manager_takes_its_workers_along(fresh_manager: Any) -> None:
+    m: Manager = fresh_manager()
+    pids = [m.start(f"s-k-{k}")["pid"] for k in range(2)]
+    m.stop(signal.SIGKILL)
+    assert _gone(pids), f"workers outlived a killed manager: {m.worker_pids()}"
+
+
+def test_new_manager_ends_workers_left_in_its_run_dir(tmp_path: Path) -> None:
+    data = tmp_path / "mgr"
+    # a worker tagged for this run directory whose manager is "gone" (the test holds its socket)
+    left = spawn_worker(data / "run", "orphan1")
+    other = spawn_worker(tmp_path / "elsewhere" / "run", "orphan2")  # someone else's: left alone
+    try:
+        assert psutil.pid_exists(left.proc.pid)
+        m = Manager(data)
+        try:
+            assert left.proc.wait(5) is not None
+            events = m.events()
+            assert any(e["kind"] == "leftovers" and left.proc.pid in e.get("pids", []) for e in events)
+            assert other.proc.poll() is None
+        finally:
+            m.stop()
+    finally:
+        for s in (left, other):
+            s.sock.close()
+            s.proc.kill()
+            s.proc.wait(5)
