@@ -17,6 +17,7 @@ echo "  instance manager  http://$host:${DEEPBUILDER_MANAGER_PORT:-8000}/docs"
 echo "  geometry service  http://$host:${DEEPBUILDER_GEOMETRY_PORT:-8001}/docs"
 echo "  fieldbus gateway  http://$host:${DEEPBUILDER_GATEWAY_PORT:-8528}/docs  (monitor page: http://$host:${DEEPBUILDER_GATEWAY_PORT:-8528}/)"
 echo "Stop with Ctrl-C or 'make down'."
-export PATH="$PWD/$VENV/bin:$PATH" PYTHONUNBUFFERED=1
+VENV=$(cd "$VENV" && pwd)
+export PATH="$VENV/bin:$PATH" PYTHONUNBUFFERED=1
 echo $$ > "$RUN_DIR/up.pid"
 exec "$VENV/bin/honcho" start -f Procfile

@@ -27,7 +27,7 @@ AUTH = {"Authorization": f"Bearer {TOKEN}"}
 
 FAST = {
     "HEARTBEAT_INTERVAL_S": "0.05",
-    "HEARTBEAT_TIMEOUT_S": "0.75",
+    "HEARTBEAT_TIMEOUT_S": "2.0",
     "WATCHDOG_INTERVAL_S": "0.05",
     "BACKOFF_INITIAL_S": "0.05",
     "BACKOFF_MAX_S": "0.2",

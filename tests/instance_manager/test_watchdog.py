@@ -74,7 +74,7 @@ def test_memory_balloon_over_the_limit_is_killed_and_replaced(fresh_manager: Any
     new = m.wait_for(info["id"], lambda i: i["state"] == "RUNNING" and i["generation"] == 2)
     assert new["pid"] != info["pid"]
     reasons = [e["reason"] for e in m.events(info["id"]) if e["kind"] == "memory"]
-    assert reasons and "over the limit 200 MB" in reasons[0]
+    assert reasons and "over the limit 200 MB" in reasons[0], m.events(info["id"])
 
 
 def test_faulty_simulation_is_reported_and_reset_with_new_generation(fresh_manager: Any) -> None:
@@ -115,7 +115,8 @@ def test_one_call_at_a_time_per_instance_and_full_queue_is_429(fresh_manager: An
     t0 = time.monotonic()
     for t in threads:
         t.start()
-        time.sleep(0.05)
+    # both of a's calls are in (one running, one waiting) before the third arrives
+    m.wait_for(a["id"], lambda i: i["queued_calls"] == 2, timeout=5)
     full = m.call(a["id"], "echo")
     assert full.status_code == 429 and full.json()["error"] == "queue_full"
     for t in threads:
