@@ -33,7 +33,6 @@ test: setup
 
 lint: setup
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/ruff format --check . || true
 	$(VENV)/bin/mypy services instance_manager geometry_service fieldbus_gateway agent
 
 openapi: setup

@@ -33,12 +33,13 @@ class Reading(BaseModel):
 
 
 class WriteValue(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [{"value": 210.0}]})
     value: Any = Field(description="JSON value of the variable's IEC type (TIME in ms, DATE as YYYY-MM-DD)")
 
 
 class ReadRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"names": ["GVL.FieldTC1", "GVL.fMiniNozzleSP", "GVL.sState"]}]})
     names: list[str] = Field(min_length=1, max_length=1000)
 
 
@@ -49,7 +50,8 @@ class WriteItem(BaseModel):
 
 
 class WriteRequest(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    model_config = ConfigDict(extra="forbid", json_schema_extra={"examples": [
+        {"items": [{"name": "GVL.ENABLE", "value": True}, {"name": "GVL.fMiniNozzleSP", "value": 210.0}]}]})
     items: list[WriteItem] = Field(min_length=1, max_length=1000)
 
 
@@ -71,7 +73,9 @@ class BatchResponse(BaseModel):
 class LegacyRequest(BaseModel):
     """The original TwinCAT-HTTP-Server's request (and reply) format."""
 
-    model_config = ConfigDict(extra="ignore")
+    model_config = ConfigDict(extra="ignore", json_schema_extra={"examples": [
+        {"request_type": "read", "names": ["GVL.FieldTC1", "GVL.fMiniNozzleSP"], "types": ["INT", "LREAL"]},
+        {"request_type": "write", "names": ["GVL.bFanOn"], "types": ["BOOL"], "values": [True]}]})
     request_type: Literal["read", "write"]
     names: list[str] = Field(min_length=1, max_length=1000)
     types: list[str] | None = Field(None, description="optional: the gateway knows the types")

@@ -31,8 +31,8 @@ class Settings(ServiceSettings):
                                 validation_alias=_alias("max_tilt_deg"))
     layer_height: float = Field(default=_DEFAULTS.layer_height, gt=0, validation_alias=_alias("layer_height"))
     bead_width: float = Field(default=_DEFAULTS.bead_width, gt=0, validation_alias=_alias("bead_width"))
-    feed_rate: float = Field(default=_DEFAULTS.feed_rate, gt=0, validation_alias=_alias("feed_rate"))
-    travel_rate: float = Field(default=_DEFAULTS.travel_rate, gt=0, validation_alias=_alias("travel_rate"))
+    feed_rate: float = Field(default=_DEFAULTS.feed_rate, ge=1e-4, le=1.0, validation_alias=_alias("feed_rate"))
+    travel_rate: float = Field(default=_DEFAULTS.travel_rate, ge=1e-4, le=5.0, validation_alias=_alias("travel_rate"))
 
     def limits(self) -> MeshLimits:
         return MeshLimits(max_vertices=self.max_vertices, max_faces=self.max_faces)

@@ -1,11 +1,12 @@
 """Request and response schemas of the geometry service (metres, radians, SI).
 
-Meshes and poses are the kit's :class:`services.schemas.Mesh` and :class:`services.schemas.Pose`.
+Meshes and poses are the kit's :class:`services.schemas.Mesh` and :class:`services.schemas.Pose`; request bodies
+validate them strictly (:class:`StrictMesh`, :class:`StrictPose`).
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -15,25 +16,59 @@ PositiveVec3 = Annotated[list[Annotated[float, Field(gt=0, allow_inf_nan=False)]
 FiniteVec3 = Annotated[list[Annotated[float, Field(allow_inf_nan=False)]], Field(min_length=3, max_length=3)]
 
 
+#: Examples for the OpenAPI spec (and the schema fuzzer's examples phase): a 90 mm block standing on z = 0 and an
+#: action pose 20 mm into its top with the nozzle pointing down.
+_BLOCK_VERTICES = [[-0.045, -0.045, 0.0], [-0.045, -0.045, 0.09], [-0.045, 0.045, 0.0], [-0.045, 0.045, 0.09],
+                   [0.045, -0.045, 0.0], [0.045, -0.045, 0.09], [0.045, 0.045, 0.0], [0.045, 0.045, 0.09]]
+BLOCK_EXAMPLE: dict[str, Any] = {
+    "vertices": _BLOCK_VERTICES,
+    "faces": [[1, 0, 4], [2, 4, 0], [1, 3, 0], [3, 1, 5], [3, 2, 0], [3, 7, 2], [5, 4, 6], [5, 1, 4], [6, 4, 2],
+              [7, 6, 2], [7, 3, 5], [7, 5, 6]],
+}
+POSE_EXAMPLE = {"position": [0.02, 0.0, 0.115], "quaternion": [1.0, 0.0, 0.0, 0.0]}
+
+
+def _example(**fields: Any) -> ConfigDict:
+    return ConfigDict(extra="forbid", strict=True, json_schema_extra={"examples": [fields]})
+
+
+class StrictMesh(Mesh):
+    """The kit's mesh with strict types: JSON numbers only, as its JSON Schema says (no "1" or false for 1.0)."""
+
+    model_config = ConfigDict(strict=True, title="Mesh")
+
+
+class StrictPose(Pose):
+    """The kit's pose with strict types (see :class:`StrictMesh`)."""
+
+    model_config = ConfigDict(strict=True, title="Pose")
+
+
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    """Unknown fields refused; strict types, so that the body matches its JSON Schema (no "1" or false for 1.0)."""
+
+    model_config = ConfigDict(extra="forbid", strict=True)
 
 
 class CandidateRequest(_Strict):
     """A candidate at an action pose on a state: the body of ``/printability`` and ``/toolpath``."""
 
-    state: Mesh
-    pose: Pose = Field(description="action pose: TCP position and orientation; TCP z is the nozzle direction")
+    model_config = _example(state=BLOCK_EXAMPLE, pose=POSE_EXAMPLE, rotation=0.3)
+
+    state: StrictMesh
+    pose: StrictPose = Field(description="action pose: TCP position and orientation; TCP z is the nozzle direction")
     rotation: float = Field(0.0, allow_inf_nan=False, description="rad about the TCP z axis (the action's 7th value)")
     size: PositiveVec3 | None = Field(None, description="candidate x, y, z in metres (default from settings)")
     include_segment: bool = Field(True, description="return the printable segment's mesh")
 
 
 class ToolpathRequest(CandidateRequest):
+    model_config = _example(state=BLOCK_EXAMPLE, pose=POSE_EXAMPLE, rotation=0.3, layer_height=0.003)
+
     layer_height: float | None = Field(None, ge=1e-4, le=0.1, allow_inf_nan=False, description="m")
     bead_width: float | None = Field(None, ge=1e-4, le=0.1, allow_inf_nan=False, description="m")
-    feed_rate: float | None = Field(None, gt=0, allow_inf_nan=False, description="m/s while extruding")
-    travel_rate: float | None = Field(None, gt=0, allow_inf_nan=False, description="m/s while travelling")
+    feed_rate: float | None = Field(None, ge=1e-4, le=1.0, allow_inf_nan=False, description="m/s while extruding")
+    travel_rate: float | None = Field(None, ge=1e-4, le=5.0, allow_inf_nan=False, description="m/s while travelling")
 
 
 class PrintabilityResponse(BaseModel):
@@ -66,8 +101,11 @@ class ToolpathResponse(PrintabilityResponse):
 
 
 class UnionRequest(_Strict):
-    state: Mesh
-    segment: Mesh
+    model_config = _example(state=BLOCK_EXAMPLE, segment={
+        "vertices": [[x + 0.06, y, z] for x, y, z in _BLOCK_VERTICES], "faces": BLOCK_EXAMPLE["faces"]})
+
+    state: StrictMesh
+    segment: StrictMesh
 
 
 class UnionResponse(BaseModel):
@@ -76,7 +114,9 @@ class UnionResponse(BaseModel):
 
 
 class SdfRequest(_Strict):
-    state: Mesh
+    model_config = _example(state=BLOCK_EXAMPLE, bounds=[[-0.1, -0.1, -0.05], [0.1, 0.1, 0.15]], shape=[16, 16, 16])
+
+    state: StrictMesh
     bounds: Annotated[list[FiniteVec3], Field(min_length=2, max_length=2, description="[min corner, max corner]")]
     shape: Annotated[list[Annotated[int, Field(ge=2, le=256)]], Field(min_length=3, max_length=3)] = [64, 64, 64]
     encoding: Literal["base64", "list"] = Field(
@@ -93,9 +133,11 @@ class SdfResponse(BaseModel):
 
 
 class MeasureRequest(_Strict):
-    state: Mesh
+    model_config = _example(state=BLOCK_EXAMPLE, point=[0.0, 0.0, 0.2], pose=POSE_EXAMPLE)
+
+    state: StrictMesh
     point: FiniteVec3 | None = Field(None, description="for closest point and distance (e.g. the TCP)")
-    pose: Pose | None = Field(None, description="for the tilt")
+    pose: StrictPose | None = Field(None, description="for the tilt")
     ground_z: float = Field(0.0, allow_inf_nan=False)
 
 
@@ -120,6 +162,10 @@ class ToolpathIn(_Strict):
 
 
 class ExportRequest(_Strict):
+    model_config = _example(format="3dm", state=BLOCK_EXAMPLE, toolpath={
+        "waypoints": [[0.0, 0.0, 0.12], [0.0, 0.0, 0.0915], [0.03, 0.0, 0.0915], [0.0, 0.0, 0.12]],
+        "extrude": [False, False, True, False], "quaternion": [1.0, 0.0, 0.0, 0.0]})
+
     format: str = Field(description="stl, obj, ply, glb, 3dm or csv (csv: tool path only)")
-    state: Mesh | None = None
+    state: StrictMesh | None = None
     toolpath: ToolpathIn | None = None

@@ -19,6 +19,7 @@ from typing import Any, TypeVar
 from fieldbus_gateway.errors import ConnectionLost, PlcError, PlcUnavailable
 from fieldbus_gateway.traffic import TrafficLog
 from fieldbus_gateway.types import IecType
+from services.errors import DeepbuilderError
 
 logger = logging.getLogger(__name__)
 T = TypeVar("T")
@@ -198,7 +199,12 @@ class Driver(ABC):
             self.traffic.plc(self.name, ">", "read " + ", ".join(v.name for v in variables))
         else:
             self.traffic.unlogged_polls += 1
-        values = await self._op("poll" if quiet else "read", lambda: self._read(variables))
+        try:
+            values = await self._op("poll" if quiet else "read", lambda: self._read(variables))
+        except DeepbuilderError as exc:
+            if not quiet:
+                self._log_failure(exc)
+            raise
         if not quiet:
             pairs = zip(variables, values, strict=True)
             self.traffic.plc(self.name, "<", ", ".join(f"{v.name}={val!r}" for v, val in pairs))
@@ -206,5 +212,13 @@ class Driver(ABC):
 
     async def write(self, items: list[tuple[Variable, Any]]) -> None:
         self.traffic.plc(self.name, ">", "write " + ", ".join(f"{v.name}={val!r}" for v, val in items))
-        await self._op("write", lambda: self._write(items))
+        try:
+            await self._op("write", lambda: self._write(items))
+        except DeepbuilderError as exc:
+            self._log_failure(exc)
+            raise
         self.traffic.plc(self.name, "<", "ok")
+
+    def _log_failure(self, exc: DeepbuilderError) -> None:
+        """The answer line of a failed exchange (the monitor shows it in red, as an HTTP error)."""
+        self.traffic.add("plc", "<", f"{exc.status} {exc.code}: {exc.detail}", driver=self.name, status=exc.status)

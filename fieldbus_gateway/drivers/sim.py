@@ -4,7 +4,9 @@ Physics (first order, exact exponential step so any time scale stays stable)::
 
     tau * dT/dt = gain * u - (1 + fan_gain * fan) * (T - T_ambient)
 
-``u`` in [0, 1] is the heater output of a PI controller with anti-windup (only while ``GVL.ENABLE``).
+``u`` in [0, 1] is the heater output of a PID controller (only while ``GVL.ENABLE``): integral with
+anti-windup (conditional integration), derivative on the measurement (no kick when the set point jumps)
+through a first-order filter.
 ``GVL.FieldTC1`` reports T x 10 as INT, as the original thermocouple input did. The motor runs only
 with ``ENABLE`` and ``Override`` set, no fault, and the nozzle within ``INTERLOCK_BAND_C`` of its set
 point; a run command otherwise is refused (409) and a running motor is stopped when the nozzle leaves the
@@ -29,7 +31,8 @@ INTERLOCK_BAND_C = 5.0
 TAU_S = 40.0          # thermal time constant without fan
 HEATER_GAIN_K = 300.0  # steady-state rise at full heater power without fan
 FAN_GAIN = 0.6        # the fan adds 60 % to the heat loss
-KP, KI = 0.05, 0.004  # PI gains (per K, per K s)
+KP, KI, KD = 0.05, 0.004, 0.02  # PID gains (1/K, 1/(K s), s/K): bench/gateway_sim_physics.py
+D_FILTER_S = 1.0      # time constant of the derivative's low-pass filter
 MAX_STEP_S = 0.05
 MAX_STEPS = 4000
 FEED_MM_S = 2.0       # filament feed at 100 % speed
@@ -64,6 +67,7 @@ class ExtruderPLC:
         self.speed_pct = 50.0
         self.heater = 0.0
         self.integral = 0.0
+        self.rate = 0.0  # filtered dT/dt (K/s) for the derivative term
         self.motor_dir = 0
         self.interlock = False
         self.fault = False
@@ -108,15 +112,17 @@ class ExtruderPLC:
         heating = b["ENABLE"] and not self.fault and self.setpoint_c > 0
         if heating:
             err = self.setpoint_c - self.temp_c
-            raw = KP * err + KI * self.integral
+            raw = KP * err + KI * self.integral - KD * self.rate
             if 0.0 < raw < 1.0 or (raw >= 1.0 and err < 0) or (raw <= 0.0 and err > 0):
                 self.integral += err * dt_s
-            self.heater = min(1.0, max(0.0, KP * err + KI * self.integral))
+            self.heater = min(1.0, max(0.0, KP * err + KI * self.integral - KD * self.rate))
         else:
             self.heater, self.integral = 0.0, 0.0
         loss = 1.0 + FAN_GAIN * b["bFanOn"]
         t_inf = self.ambient_c + HEATER_GAIN_K * self.heater / loss
+        before = self.temp_c
         self.temp_c = t_inf + (self.temp_c - t_inf) * math.exp(-loss * dt_s / TAU_S)
+        self.rate += (1.0 - math.exp(-dt_s / D_FILTER_S)) * ((self.temp_c - before) / dt_s - self.rate)
         # motor
         if b["Stop"]:
             b["RunPositive"] = b["RunNegative"] = b["Stop"] = False

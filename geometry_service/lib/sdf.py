@@ -27,7 +27,13 @@ from scipy import ndimage
 
 from geometry_service.errors import GeometryInputError
 from geometry_service.lib.native import signed_grid
-from geometry_service.lib.tolerances import SDF_BAND_VOXELS, SDF_MAX_POINTS, SDF_REFINE_VOXELS, SDF_SWEEP_ROUNDS
+from geometry_service.lib.tolerances import (
+    SDF_BAND_VOXELS,
+    SDF_MAX_ABS_BOUND,
+    SDF_MAX_POINTS,
+    SDF_REFINE_VOXELS,
+    SDF_SWEEP_ROUNDS,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -48,6 +54,8 @@ class Grid:
             raise GeometryInputError(f"expected a grid of at most {SDF_MAX_POINTS} points, got {int(np.prod(s))}")
         if not np.all(np.isfinite(b)) or np.any(b[1] <= b[0]):
             raise GeometryInputError(f"expected finite bounds with min < max on every axis, got {b.tolist()}")
+        if np.abs(b).max() > SDF_MAX_ABS_BOUND:
+            raise GeometryInputError(f"expected bounds within +-{SDF_MAX_ABS_BOUND:g} m, got {b.tolist()}")
         self.bounds, self.shape = b, s
         self.axes = [np.linspace(b[0, i], b[1, i], s[i]) for i in range(3)]
         self.spacing = (b[1] - b[0]) / (np.asarray(s) - 1)

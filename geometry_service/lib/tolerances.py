@@ -78,6 +78,8 @@ class MeshLimits:
 SDF_DEFAULT_SHAPE = (64, 64, 64)
 #: Largest SDF grid the library computes (points).
 SDF_MAX_POINTS = 128**3
+#: SDF bounds beyond this (m) are refused: a robot cell is a few metres, and far larger extents overflow.
+SDF_MAX_ABS_BOUND = 1e4
 #: Width of the exact band of the mesh SDF, in voxels. Beyond it, closest points are propagated
 #: from the band (closest-point transform). Chosen in bench/geometry_sdf.py.
 SDF_BAND_VOXELS = 1.5

@@ -176,3 +176,17 @@ async def test_original_ros_node_flow_over_legacy_route() -> None:
         await wait_until(lambda: True, 0.1)
         got = await twincat({"request_type": "read", "names": ["GVL.bMotorRunning", "GVL.RunPositive"]})
         assert got["values"] == [False, False]
+
+
+async def test_inputs_the_fuzzer_broke_are_4xx() -> None:
+    """Regressions found by schema fuzzing (test_fuzz.py): each once gave a 500 or a reset connection."""
+    async with serve_gateway() as c:
+        r = await c.get("/traffic", params={"since": 2**80})
+        assert r.status_code == 422 and "since" in r.json()["detail"]
+        body = {"request_type": "write", "names": ["GVL.fMotorSpeed"], "types": ["no such type"], "values": [2**70]}
+        r = await c.post("/twincat", json=body, headers=AUTH)  # the error echoes the request, bigint included
+        assert r.status_code == 422 and r.json()["values"] == [2**70]
+        r = await c.request("OPTIONS", "/variables/GVL.FieldTC1")
+        assert r.status_code == 405 and r.headers["allow"] == "GET, PUT"  # both routes of the path (RFC 9110)
+        r = await c.post("/read", content=b"\xff\xfe", headers={"Content-Type": "application/json"})
+        assert r.status_code in (400, 422) and "error" in r.json()

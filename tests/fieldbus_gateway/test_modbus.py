@@ -86,6 +86,8 @@ async def test_peer_stopped_then_restarted(tmp_path: Path) -> None:
 
             await wait_until(down, timeout_s=10)
             assert (await c.get("/healthz")).json()["unreachable"] == ["io"]
+            plc = [e for e in (await c.get("/traffic")).json()["entries"] if e["channel"] == "plc"]
+            assert any(e["dir"] == "<" and e["status"] == 503 for e in plc)  # the failed read's answer line (red)
             await peer.start()
 
             async def up() -> bool:

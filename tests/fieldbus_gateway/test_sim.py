@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 from fieldbus_gateway.drivers.sim import INTERLOCK_BAND_C, ExtruderPLC
 
 
@@ -32,6 +34,65 @@ def test_heater_reaches_setpoint_and_holds() -> None:
     run(plc, clock, 200)
     assert abs(plc.read("GVL.FieldTC1") - 2100) <= 10  # x 10, within 1 C
     assert 0 < plc.read("GVL.fHeaterPower") < 100
+
+
+@pytest.mark.parametrize(("setpoint", "fan"), [(60.0, False), (100.0, False), (210.0, False), (260.0, False),
+                                               (200.0, True)])
+def test_pid_settles_without_large_overshoot(setpoint: float, fan: bool) -> None:
+    """First-order heater under the PID: into the interlock band within 90 s, at most 2 C above the set point on
+    the way (a fifth of the band: the motor is never released by an overshoot), no steady-state error."""
+    plc, clock = make()
+    plc.write("GVL.bFanOn", fan)
+    plc.write("GVL.ENABLE", True)
+    plc.write("GVL.fMiniNozzleSP", setpoint)
+    peak, in_band_at, previous = plc.temp_c, None, plc.temp_c
+    for step in range(1, 3001):  # 300 s in 0.1 s steps
+        run(plc, clock, 0.1)
+        assert plc.temp_c >= previous - 1e-9 or plc.temp_c > setpoint - 0.5  # rises monotonically until near SP
+        previous = plc.temp_c
+        peak = max(peak, plc.temp_c)
+        if in_band_at is None and abs(plc.temp_c - setpoint) <= INTERLOCK_BAND_C:
+            in_band_at = step * 0.1
+    assert in_band_at is not None and in_band_at < 90.0
+    assert peak - setpoint < 2.0
+    assert abs(plc.temp_c - setpoint) < 0.05
+
+
+def test_fan_needs_more_heater_power_and_caps_the_temperature() -> None:
+    """The fan's extra heat loss: holding 200 C takes more heater power with it, and at full power the nozzle
+    cannot reach 260 C (steady state 25 + 300 / 1.6 = 212.5 C), so the interlock keeps the motor off."""
+    power = {}
+    for fan in (False, True):
+        plc, clock = make()
+        plc.write("GVL.bFanOn", fan)
+        plc.write("GVL.ENABLE", True)
+        plc.write("GVL.fMiniNozzleSP", 200.0)
+        run(plc, clock, 300)
+        power[fan] = plc.read("GVL.fHeaterPower")
+    assert power[True] > power[False] * 1.4
+    plc, clock = make()
+    plc.write("GVL.bFanOn", True)
+    plc.write("GVL.ENABLE", True)
+    plc.write("GVL.Override", True)
+    plc.write("GVL.fMiniNozzleSP", 260.0)
+    run(plc, clock, 600)
+    assert plc.read("GVL.fHeaterPower") == 100.0 and 211.0 < plc.temp_c < 213.0
+    assert "within 5 C" in (plc.interlock_reason() or "")
+
+
+def test_interlock_releases_exactly_at_the_band_edge() -> None:
+    """Refused while the nozzle is more than 5 C from its set point, released as soon as it is within 5 C."""
+    plc, clock = make()
+    plc.write("GVL.ENABLE", True)
+    plc.write("GVL.Override", True)
+    plc.write("GVL.fMiniNozzleSP", 200.0)
+    gaps = []
+    while abs(plc.temp_c - 200.0) > INTERLOCK_BAND_C:
+        assert plc.interlock_reason() is not None
+        gaps.append(200.0 - plc.temp_c)
+        run(plc, clock, 0.05)
+    assert plc.interlock_reason() is None
+    assert 5.0 < gaps[-1] < 5.5  # the last refusal was just outside the band
 
 
 def test_no_heating_without_enable_and_cooling_back() -> None:

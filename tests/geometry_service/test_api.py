@@ -173,6 +173,12 @@ def test_unknown_export_format_is_422(client: httpx.Client) -> None:
     {"state": STATE, "pose": DOWN_POSE, "rotation": "NaN"},
     {"state": {"vertices": [[0, 0, 0]], "faces": [[0, 0, 0]]}, "pose": DOWN_POSE},
     {"state": {"vertices": [[0, 0, "x"]], "faces": []}, "pose": DOWN_POSE},
+    # found by schema fuzzing (test_fuzz.py): lax coercion accepted what the schema forbids, a denormal feed rate
+    # gave an infinite print time (null in the JSON)
+    {"state": {"vertices": [[0, 0, False]], "faces": []}, "pose": DOWN_POSE},
+    {"state": STATE, "pose": {"position": [0, 0, True]}},
+    {"state": STATE, "pose": DOWN_POSE, "include_segment": "yes"},
+    {"state": STATE, "pose": DOWN_POSE, "feed_rate": 5e-324},
 ])
 def test_malformed_bodies_are_422(client: httpx.Client, body: dict[str, Any]) -> None:
     r = client.post("/toolpath", json=body)
@@ -183,6 +189,8 @@ def test_malformed_bodies_are_422(client: httpx.Client, body: dict[str, Any]) ->
 def test_bad_sdf_requests_are_422(client: httpx.Client) -> None:
     bad_bounds = client.post("/sdf", json={"state": STATE, "bounds": [[0, 0, 0], [0, 1, 1]]})
     assert bad_bounds.status_code == 422 and "min < max" in bad_bounds.json()["detail"]
+    huge = client.post("/sdf", json={"state": STATE, "bounds": [[-1e300, 0, 0], [1e300, 1, 1]], "shape": [4, 4, 4]})
+    assert huge.status_code == 422 and "bounds within" in huge.json()["detail"]  # found by tests/.../test_fuzz.py
     far = client.post("/sdf", json={"state": STATE, "bounds": [[5, 5, 5], [6, 6, 6]], "shape": [4, 4, 4]})
     assert far.status_code == 422 and "bounds around the state" in far.json()["detail"]
     near = client.post("/sdf", json={"state": STATE, "bounds": [[0.0, 0.0, 0.0], [1, 1, 1]], "shape": [5, 5, 5]})

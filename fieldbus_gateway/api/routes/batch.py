@@ -7,17 +7,21 @@ from fastapi import APIRouter
 from fieldbus_gateway.api.deps import GatewayDep, TokenDep
 from fieldbus_gateway.models import BatchResponse, ReadRequest, WriteRequest
 from services.app import OrjsonResponse
+from services.openapi import error_responses
 
 router = APIRouter(tags=["batch"])
+#: what a write can answer besides 200 (per item, and for the batch as a whole)
+WRITE_ERRORS = error_responses(400, 401, 403, 404, 409, 413, 422, 502, 503, 504)
 
 
-@router.post("/read", response_class=OrjsonResponse, responses={200: {"model": BatchResponse}},
+@router.post("/read", response_class=OrjsonResponse,
+             responses={200: {"model": BatchResponse}, **error_responses(400, 413, 422)},
              summary="Read many variables; 200 with a status per item")
 async def read_batch(body: ReadRequest, gateway: GatewayDep) -> OrjsonResponse:
     return OrjsonResponse({"items": await gateway.read_many(body.names)})
 
 
-@router.post("/write", response_class=OrjsonResponse, responses={200: {"model": BatchResponse}},
+@router.post("/write", response_class=OrjsonResponse, responses={200: {"model": BatchResponse}, **WRITE_ERRORS},
              summary="Write many variables (needs the token)",
              description="The batch is validated whole first: if any item is refused nothing is written and "
                          "the reply has the first refused item's status. Otherwise each driver's items are "

@@ -21,6 +21,7 @@ from fieldbus_gateway.types import IecType, parse_type
 from services.app import OrjsonResponse
 from services.auth import check_token
 from services.errors import DeepbuilderError, InvalidInput
+from services.openapi import error_responses
 
 router = APIRouter(tags=["legacy"])
 
@@ -66,8 +67,22 @@ def _check_shapes(req: LegacyRequest, gateway: Any) -> None:
                                f"({claimed.name}); IEC widths: SINT 8, INT 16, DINT 32, LINT 64 bit")
 
 
-@router.api_route("/twincat", methods=["GET", "POST"], response_class=OrjsonResponse,
-                  summary="Legacy TwinCAT-HTTP-Server format (request_type, names, types, values)")
+_ERRORS = error_responses(400, 401, 403, 404, 409, 413, 422, 502, 503, 504)
+_RESPONSES: dict[int | str, dict[str, Any]] = {200: {"model": LegacyRequest, "description": "The request echoed with "
+                                                      "the types and the values read or written"}, **_ERRORS}
+_QUERY = [{"name": n, "in": "query", "required": False, "schema": {"type": "string"}, "description": d} for n, d in (
+    ("request_type", "read or write"), ("names", "comma-separated variable names"),
+    ("types", "comma-separated IEC types (optional)"), ("values", "comma-separated values of a write"))]
+_BODY = {"requestBody": {"required": False, "content": {"application/json": {
+    "schema": {"$ref": "#/components/schemas/LegacyRequest"}}}}}
+_SUMMARY = "Legacy TwinCAT-HTTP-Server format (request_type, names, types, values)"
+
+
+@router.get("/twincat", response_class=OrjsonResponse, responses=_RESPONSES, summary=_SUMMARY,
+            openapi_extra={"parameters": _QUERY})
+@router.post("/twincat", response_class=OrjsonResponse, responses=_RESPONSES, summary=_SUMMARY,
+             openapi_extra=_BODY, description="A JSON body in the original format; an empty body falls back to "
+                                              "the query parameters of the GET form.")
 async def twincat(request: Request, gateway: GatewayDep, settings: SettingsDep) -> OrjsonResponse:
     req: LegacyRequest | None = None
     try:

@@ -11,8 +11,9 @@ from geometry_service.api.routes._convert import guarded, mesh_arrays
 from geometry_service.errors import GeometryInputError
 from geometry_service.lib.export import FORMATS, PathData, export
 from geometry_service.models import ExportRequest
+from services.openapi import error_responses
 
-router = APIRouter(tags=["export"])
+router = APIRouter(tags=["export"], responses=error_responses(400, 413, 422))
 
 
 @router.post("/export", summary="Export state and tool path", response_class=Response,

@@ -11,8 +11,9 @@ from geometry_service.api.routes._convert import guarded, state_solid
 from geometry_service.lib.measures import closest_point, measure_state, tilt
 from geometry_service.models import MeasureRequest, MeasureResponse
 from services.app import OrjsonResponse
+from services.openapi import error_responses
 
-router = APIRouter(tags=["measures"])
+router = APIRouter(tags=["measures"], responses=error_responses(400, 413, 422))
 
 
 @router.post("/measure", response_model=MeasureResponse, summary="Measures of a state")

@@ -16,8 +16,9 @@ from geometry_service.lib.tolerances import PrintParams
 from geometry_service.lib.toolpath import plan
 from geometry_service.models import CandidateRequest, PrintabilityResponse, ToolpathRequest, ToolpathResponse
 from services.app import OrjsonResponse
+from services.openapi import error_responses
 
-router = APIRouter(tags=["printing"])
+router = APIRouter(tags=["printing"], responses=error_responses(400, 413, 422))
 
 
 def _evaluate(body: CandidateRequest, settings: Settings, cache: SolidCache, params: PrintParams) -> Printability:

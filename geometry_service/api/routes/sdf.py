@@ -12,8 +12,9 @@ from geometry_service.api.routes._convert import guarded, mesh_arrays
 from geometry_service.lib.sdf import Grid, mesh_sdf_grid
 from geometry_service.models import SdfRequest, SdfResponse
 from services.app import OrjsonResponse
+from services.openapi import error_responses
 
-router = APIRouter(tags=["sdf"])
+router = APIRouter(tags=["sdf"], responses=error_responses(400, 413, 422))
 
 
 @router.post("/sdf", response_model=SdfResponse, summary="Signed distance grid over a box")

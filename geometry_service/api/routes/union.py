@@ -9,8 +9,9 @@ from geometry_service.api.routes._convert import guarded, mesh_json, state_solid
 from geometry_service.lib.booleans import union as union_solids
 from geometry_service.models import UnionRequest, UnionResponse
 from services.app import OrjsonResponse
+from services.openapi import error_responses
 
-router = APIRouter(tags=["booleans"])
+router = APIRouter(tags=["booleans"], responses=error_responses(400, 413, 422))
 
 
 @router.post("/union", response_model=UnionResponse, summary="Union of state and segment")
