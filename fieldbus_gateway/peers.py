@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import asyncio
+import random
 import socket
 import struct
 import time
@@ -26,6 +27,21 @@ def free_port(host: str = "127.0.0.1") -> int:
         s.bind((host, 0))
         port: int = s.getsockname()[1]
         return port
+
+
+def free_ads_ip(port: int = 48898) -> str:
+    """A loopback address whose ADS port is free. AdsLib always dials port 48898, so test servers that may run
+    at the same time (other test runs, a benchmark) need distinct addresses; all of 127.0.0.0/8 is loopback."""
+    rng = random.Random()
+    for _ in range(100):
+        ip = f"127.{rng.randint(1, 254)}.{rng.randint(0, 255)}.{rng.randint(1, 254)}"
+        with socket.socket() as s:
+            try:
+                s.bind((ip, port))
+            except OSError:
+                continue
+            return ip
+    raise RuntimeError(f"no loopback address with a free port {port} found")
 
 
 # --- ADS --------------------------------------------------------------------------------------------------

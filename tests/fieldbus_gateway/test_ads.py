@@ -1,4 +1,8 @@
-"""The ads driver against pyads' own AdsTestServer (127.0.0.1:48898), wrapped to answer ADS 1808."""
+"""The ads driver against pyads' own AdsTestServer, wrapped to answer ADS 1808.
+
+AdsLib always dials port 48898, so each test's server listens on a loopback address of its own (``free_ads_ip``),
+not on a fixed 127.0.0.1:48898 that a parallel run would share.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from fieldbus_gateway.peers import ads_variable, restart_ads_server, start_ads_server
+from fieldbus_gateway.peers import ads_variable, free_ads_ip, restart_ads_server, start_ads_server
 from tests.fieldbus_gateway.conftest import AUTH, serve_gateway, wait_connected, wait_until, write_config
 
 PLC = [("GVL.nCount", "INT", -5), ("GVL.fTemp", "LREAL", 21.5), ("GVL.bOn", "BOOL", False),
@@ -18,23 +22,29 @@ PLC = [("GVL.nCount", "INT", -5), ("GVL.fTemp", "LREAL", 21.5), ("GVL.bOn", "BOO
 
 
 @pytest.fixture
-def ads_server():  # type: ignore[no-untyped-def]
-    server, handler = start_ads_server([ads_variable(n, t, v) for n, t, v in PLC])
+def ads_ip() -> str:
+    return free_ads_ip()
+
+
+@pytest.fixture
+def ads_server(ads_ip: str):  # type: ignore[no-untyped-def]
+    server, handler = start_ads_server([ads_variable(n, t, v) for n, t, v in PLC], ip=ads_ip)
     holder = {"server": server, "handler": handler}
     yield holder
     holder["server"].stop()
 
 
-def config(tmp_path: Path) -> Path:
+def config(tmp_path: Path, ip: str) -> Path:
     variables = [{"name": n, "access": "rw", "min": -100 if n == "GVL.nCount" else None,
                   "max": 100 if n == "GVL.nCount" else None} for n, _, _ in PLC]
     variables.append({"name": "GVL.notOnPlc", "type": "INT", "access": "rw"})
-    drivers = {"plc": {"kind": "ads", "timeout_s": 0.3, "probe_interval_s": 0.2, "backoff_max_s": 0.3}}
+    drivers = {"plc": {"kind": "ads", "ams_net_id": f"{ip}.1.1", "ip_address": ip, "timeout_s": 0.3,
+                       "probe_interval_s": 0.2, "backoff_max_s": 0.3}}
     return write_config(tmp_path, drivers, variables)
 
 
-async def test_types_looked_up_read_write(ads_server: dict, tmp_path: Path) -> None:
-    async with serve_gateway(config(tmp_path)) as c:
+async def test_types_looked_up_read_write(ads_server: dict, ads_ip: str, tmp_path: Path) -> None:
+    async with serve_gateway(config(tmp_path, ads_ip)) as c:
         await wait_connected(c)
         rows = {v["name"]: v["type"] for v in (await c.get("/variables")).json()["variables"]}
         assert rows["GVL.nCount"] == "INT" and rows["GVL.nSmall"] == "SINT" and rows["GVL.nBig"] == "LINT"
@@ -62,8 +72,9 @@ async def test_types_looked_up_read_write(ads_server: dict, tmp_path: Path) -> N
         assert (await c.put("/variables/GVL.sName", json={"value": "x" * 21}, headers=AUTH)).status_code == 422
 
 
-async def test_symbol_missing_on_plc_answers_1808_and_link_survives(ads_server: dict, tmp_path: Path) -> None:
-    async with serve_gateway(config(tmp_path)) as c:
+async def test_symbol_missing_on_plc_answers_1808_and_link_survives(ads_server: dict, ads_ip: str,
+                                                                   tmp_path: Path) -> None:
+    async with serve_gateway(config(tmp_path, ads_ip)) as c:
         await wait_connected(c)
         r = await c.get("/variables/GVL.notOnPlc")
         assert r.status_code == 502 and "1808" in r.json()["detail"]
@@ -72,8 +83,8 @@ async def test_symbol_missing_on_plc_answers_1808_and_link_survives(ads_server: 
         assert [i["status"] for i in items] == [502, 200]
 
 
-async def test_peer_stopped_then_restarted(ads_server: dict, tmp_path: Path) -> None:
-    async with serve_gateway(config(tmp_path)) as c:
+async def test_peer_stopped_then_restarted(ads_server: dict, ads_ip: str, tmp_path: Path) -> None:
+    async with serve_gateway(config(tmp_path, ads_ip)) as c:
         await wait_connected(c)
         assert (await c.get("/variables/GVL.nCount")).status_code == 200
         ads_server["server"].stop()
@@ -87,7 +98,7 @@ async def test_peer_stopped_then_restarted(ads_server: dict, tmp_path: Path) -> 
         health = (await c.get("/healthz")).json()
         assert health["unreachable"] == ["plc"] and health["drivers"]["plc"]["state"] == "unreachable"
         assert (await c.put("/variables/GVL.nCount", json={"value": 1}, headers=AUTH)).status_code == 503
-        ads_server["server"] = await asyncio.to_thread(restart_ads_server, ads_server["handler"])
+        ads_server["server"] = await asyncio.to_thread(restart_ads_server, ads_server["handler"], ads_ip)
 
         async def up() -> bool:
             return (await c.get("/variables/GVL.nCount")).status_code == 200
@@ -96,14 +107,14 @@ async def test_peer_stopped_then_restarted(ads_server: dict, tmp_path: Path) -> 
         assert (await c.get("/healthz")).json()["unreachable"] == []
 
 
-async def test_plc_down_at_start_then_types_arrive(tmp_path: Path) -> None:
-    async with serve_gateway(config(tmp_path)) as c:
+async def test_plc_down_at_start_then_types_arrive(ads_ip: str, tmp_path: Path) -> None:
+    async with serve_gateway(config(tmp_path, ads_ip)) as c:
         rows = {v["name"]: v["type"] for v in (await c.get("/variables")).json()["variables"]}
         assert rows["GVL.nCount"] is None  # nothing to look it up from yet
         r = await c.get("/variables/GVL.nCount")
         assert r.status_code == 503 and r.json()["driver"] == "plc"
         assert (await c.put("/variables/GVL.nCount", json={"value": 1}, headers=AUTH)).status_code == 503
-        server, _ = await asyncio.to_thread(start_ads_server, [ads_variable(n, t, v) for n, t, v in PLC])
+        server, _ = await asyncio.to_thread(start_ads_server, [ads_variable(n, t, v) for n, t, v in PLC], ads_ip)
         try:
             async def up() -> bool:
                 return (await c.get("/variables/GVL.nCount")).status_code == 200

@@ -79,7 +79,8 @@ _SUMMARY = "Legacy TwinCAT-HTTP-Server format (request_type, names, types, value
 
 
 @router.get("/twincat", response_class=OrjsonResponse, responses=_RESPONSES, summary=_SUMMARY,
-            openapi_extra={"parameters": _QUERY})
+            openapi_extra={"parameters": _QUERY}, description="The query form; a JSON body in the original "
+                                                             "format is accepted too, as the original did.")
 @router.post("/twincat", response_class=OrjsonResponse, responses=_RESPONSES, summary=_SUMMARY,
              openapi_extra=_BODY, description="A JSON body in the original format; an empty body falls back to "
                                               "the query parameters of the GET form.")
