@@ -15,7 +15,15 @@ from typing import Any
 
 import httpx
 
+from services.process import set_parent_death_signal
+
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when this process dies, so that a killed run leaves no manager
+    (the manager then ends its workers)."""
+    set_parent_death_signal(signal.SIGTERM)
 TOKEN = "bench-token"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 TEST_SCENES = {"crashy": "tests.instance_manager.scenes:CrashyScene"}
@@ -29,6 +37,7 @@ def free_port() -> int:
 
 class BenchManager:
     def __init__(self, **settings: Any) -> None:
+        self.settings_note = ", ".join(f"{k}={v}" for k, v in settings.items()) or "default settings"
         self.tmp = tempfile.TemporaryDirectory(prefix="deepbuilder-bench-")
         self.port = free_port()
         env = {**os.environ, "PYTHONPATH": str(ROOT), "DEEPBUILDER_TOKEN": TOKEN, "DEEPBUILDER_LOG_LEVEL": "WARNING"}
@@ -37,7 +46,8 @@ class BenchManager:
         base.update({k.upper(): v for k, v in settings.items()})
         env.update({f"DEEPBUILDER_MANAGER_{k}": str(v) for k, v in base.items()})
         self.proc = subprocess.Popen([sys.executable, "-m", "instance_manager"], cwd=ROOT, env=env,
-                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                                     preexec_fn=_die_with_parent)
         self.url = f"http://127.0.0.1:{self.port}"
         self.client = httpx.Client(base_url=self.url, timeout=60)
         deadline = time.monotonic() + 30

@@ -1,6 +1,12 @@
 """Throughput with 1, 2, 4 and 8 concurrent sessions, each with its own block_drop instance,
 all through one manager (target on 2 cores: >= 1.6x one session).
 
+Next to each figure, measured just before it, the same plays in k bare processes without any manager,
+each in its own session like the workers: the ceiling the machine allows at that moment (a shared, loaded
+box gives less than 2x for two). The
+last column is the manager's throughput as a share of the bare processes' at the same count. (One session
+through the manager waits on its round trips, so its speed-up with more sessions can exceed the bare one.)
+
 A play (one episode) is ``reset`` with 8 random blocks, 5 ``drop`` calls at random poses and
 one ``state``: 7 calls, most of the time spent in physics inside the worker.
 
@@ -48,8 +54,13 @@ def session_loop(url: str, iid: str, seed: int, stop: threading.Event, out: list
 
 
 def inprocess_plays(seconds: float, seed: int, out: object) -> None:
-    """The same plays without the manager, in one process (the machine's own ceiling)."""
+    """The same plays without the manager, in one process (the machine's own ceiling). Each in a session of
+    its own, as the manager's workers are: with the kernel's autogroup scheduling
+    (/proc/sys/kernel/sched_autogroup_enabled) the processes of one session share one slice of the CPU, so k
+    bare processes in the benchmark's session got no more CPU than one on a box that others load too."""
     import tempfile
+
+    os.setsid()
 
     from services.worker.scenes.block_drop import BlockDropConfig, BlockDropScene
 
@@ -94,36 +105,46 @@ def main() -> None:
           f"load avg {os.getloadavg()[0]:.1f} at start")
     print(f"# command: .venv/bin/python bench/manager_throughput.py --seconds {args.seconds} "
           f"--sessions {' '.join(map(str, args.sessions))}")
-    one = inprocess_rate(1, args.seconds)
-    two = inprocess_rate(2, args.seconds)
-    print(f"in-process, no manager: 1 process {one:.2f} plays/s, 2 processes {two:.2f} plays/s "
-          f"(machine ceiling now {two / one:.2f}x)")
     m = BenchManager()
-    base = None
+    rows = []
+    plain_one = managed_one = 0.0
     try:
         for k in args.sessions:
-            ids = [m.start(f"bench-tp-{k}-{i}")["id"] for i in range(k)]
-            stop = threading.Event()
-            outs: list[list[int]] = [[] for _ in ids]
-            threads = [threading.Thread(target=session_loop, args=(m.url, iid, i, stop, outs[i]))
-                       for i, iid in enumerate(ids)]
-            t0 = time.perf_counter()
-            for t in threads:
-                t.start()
-            time.sleep(args.seconds)
-            stop.set()
-            for t in threads:
-                t.join()
-            dt = time.perf_counter() - t0
-            calls = sum(o[0] for o in outs)
-            plays = sum(o[1] for o in outs)
-            rate = plays / dt
-            base = base or rate
-            print(f"{k} session(s): {calls / dt:7.1f} calls/s  {rate:6.2f} plays/s  speed-up {rate / base:.2f}x  "
-                  f"(vs in-process 1 process: {rate / one:.2f})")
-            m.client.delete("/instances", headers=AUTH)
+            load = os.getloadavg()[0]
+            plain = inprocess_rate(k, args.seconds)  # the same-run ceiling: k bare processes, no manager
+            calls, managed = managed_rate(m, k, args.seconds)
+            plain_one, managed_one = plain_one or plain, managed_one or managed
+            rows.append((k, load, plain, plain / plain_one, calls, managed, managed / managed_one))
+            print(f"{k} session(s): manager {managed:6.2f} plays/s ({calls:6.1f} calls/s) speed-up "
+                  f"{managed / managed_one:.2f}x | bare processes {plain:6.2f} plays/s, "
+                  f"ceiling {plain / plain_one:.2f}x "
+                  f"| load {load:.1f}", flush=True)
     finally:
         m.close()
+    print("\n| sessions | load avg | bare processes plays/s | ceiling (bare speed-up) | manager calls/s | "
+          "manager plays/s | manager speed-up | manager / bare plays/s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for k, load, plain, ceil, calls, managed, speed in rows:
+        print(f"| {k} | {load:.1f} | {plain:.2f} | {ceil:.2f}x | {calls:.1f} | {managed:.2f} | {speed:.2f}x | "
+              f"{managed / plain * 100:.0f}% |")
+
+
+def managed_rate(m: BenchManager, k: int, seconds: float) -> tuple[float, float]:
+    """``(calls/s, plays/s)`` of ``k`` concurrent sessions, each a thread with its own client and instance."""
+    ids = [m.start(f"bench-tp-{k}-{i}")["id"] for i in range(k)]
+    stop = threading.Event()
+    outs: list[list[int]] = [[] for _ in ids]
+    threads = [threading.Thread(target=session_loop, args=(m.url, iid, i, stop, outs[i])) for i, iid in enumerate(ids)]
+    t0 = time.perf_counter()
+    for t in threads:
+        t.start()
+    time.sleep(seconds)
+    stop.set()
+    for t in threads:
+        t.join()
+    dt = time.perf_counter() - t0
+    m.client.delete("/instances", headers=AUTH)
+    return sum(o[0] for o in outs) / dt, sum(o[1] for o in outs) / dt
 
 
 if __name__ == "__main__":

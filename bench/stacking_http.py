@@ -1,6 +1,10 @@
 """Benchmark: one block_stacking action through HTTP (a real instance manager and worker process), against
 the time the scene itself spent; the difference is the HTTP + IPC share.
 
+Two managers in the same run, their episodes interleaved so that both see the same load on the box: the
+default one (the call route answered by ``instance_manager.api.fast_call``) and one with
+``DEEPBUILDER_MANAGER_FAST_CALL=false`` (FastAPI's router, as before).
+
     .venv/bin/python bench/stacking_http.py [--episodes 10]
 """
 
@@ -20,18 +24,27 @@ import httpx
 import numpy as np
 from stacking_act import drop_actions  # a sibling script: run these as `python bench/<name>.py`
 
+from services.process import set_parent_death_signal
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def start_manager(data: Path) -> tuple[subprocess.Popen[bytes], str]:
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when this process dies, so that a killed run leaves no manager
+    (the manager then ends its workers)."""
+    set_parent_death_signal(signal.SIGTERM)
+
+
+def start_manager(data: Path, **settings: str) -> tuple[subprocess.Popen[bytes], str]:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = int(s.getsockname()[1])
     env = {**os.environ, "PYTHONPATH": str(ROOT), "DEEPBUILDER_MANAGER_PORT": str(port),
-           "DEEPBUILDER_MANAGER_DATA_DIR": str(data), "DEEPBUILDER_LOG_LEVEL": "WARNING"}
+           "DEEPBUILDER_MANAGER_DATA_DIR": str(data), "DEEPBUILDER_LOG_LEVEL": "WARNING",
+           **{f"DEEPBUILDER_MANAGER_{k.upper()}": v for k, v in settings.items()}}
     log = open(data / "manager.log", "ab")  # noqa: SIM115 - lives as long as the process
     proc = subprocess.Popen([sys.executable, "-m", "instance_manager"], cwd=ROOT, env=env, stdout=log, stderr=log,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_die_with_parent)
     url = f"http://127.0.0.1:{port}"
     deadline = time.monotonic() + 30
     while time.monotonic() < deadline:
@@ -67,25 +80,45 @@ def report(name: str, rtt: np.ndarray, infos: list[dict]) -> list[str]:
             f"{np.median(over) / np.median(rtt) * 100:.1f}%", ""]
 
 
+MANAGERS = {"fast call path (default)": {}, "FastAPI router (fast_call=false, before)": {"fast_call": "false"}}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
-    data = Path(tempfile.mkdtemp())
-    proc, url = start_manager(data)
-    out = [f"command: {' '.join([Path(sys.executable).name, *sys.argv])}", ""]
+    random_eps = [rng.uniform(-1, 1, (20, 6)).tolist() for _ in range(args.episodes)]
+    drop_eps = [drop_actions(20, rng) for _ in range(max(1, args.episodes // 2))]
+    out = [f"command: {' '.join([Path(sys.executable).name, *sys.argv])}",
+           f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {os.cpu_count()} CPUs, "
+           f"load avg {os.getloadavg()[0]:.1f} at start", ""]
+    procs, clients, insts = [], {}, {}
     try:
-        with httpx.Client(base_url=url, timeout=60) as client:
-            inst = client.post("/instances", json={"session": "bench", "scene": "block_stacking"}).json()["id"]
-            random_eps = [rng.uniform(-1, 1, (20, 6)).tolist() for _ in range(args.episodes)]
-            out += report("uniform random actions", *run(client, inst, random_eps, args.seed))
-            drop_eps = [drop_actions(20, rng) for _ in range(max(1, args.episodes // 2))]
-            out += report("drops over the play field", *run(client, inst, drop_eps, args.seed + 1000))
+        for name, settings in MANAGERS.items():
+            data = Path(tempfile.mkdtemp())
+            proc, url = start_manager(data, **settings)
+            procs.append(proc)
+            clients[name] = httpx.Client(base_url=url, timeout=60)
+            r = clients[name].post("/instances", json={"session": "bench", "scene": "block_stacking"})
+            insts[name] = r.json()["id"]
+        for label, eps, seed in (("uniform random actions", random_eps, args.seed),
+                                 ("drops over the play field", drop_eps, args.seed + 1000)):
+            got: dict[str, tuple[list[float], list[dict]]] = {name: ([], []) for name in MANAGERS}
+            for e, ep in enumerate(eps):  # interleaved: episode e on every manager before episode e + 1
+                for name in MANAGERS:
+                    rtt, infos = run(clients[name], insts[name], [ep], seed + e)
+                    got[name][0].extend(rtt.tolist())
+                    got[name][1].extend(infos)
+            for name in MANAGERS:
+                out += report(f"{label}, {name}", np.array(got[name][0]), got[name][1])
     finally:
-        os.killpg(proc.pid, signal.SIGTERM)
-        proc.wait(15)
+        for c in clients.values():
+            c.close()
+        for proc in procs:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(15)
     print("\n".join(out))
 
 

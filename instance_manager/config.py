@@ -53,6 +53,8 @@ class Settings(ServiceSettings):
     max_call_timeout_s: float = _f(600.0, "max_call_timeout_s", gt=0)
     #: calls waiting for (or running on) one instance; one more gets 429
     queue_limit: int = _f(8, "queue_limit", ge=1)
+    #: answer ``POST /instances/{id}/call`` without FastAPI's router (same route function; off only to compare)
+    fast_call: bool = _f(True, "fast_call")
     #: events kept for ``GET /events``
     event_capacity: int = _f(10_000, "event_capacity", ge=10)
 

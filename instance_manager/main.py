@@ -7,7 +7,9 @@ from contextlib import asynccontextmanager
 from typing import Any
 
 from fastapi import FastAPI
+from starlette.middleware import Middleware
 
+from instance_manager.api.fast_call import CallFastPath
 from instance_manager.api.routes import events, instances, scenes
 from instance_manager.config import Settings
 from instance_manager.supervisor import Supervisor
@@ -39,6 +41,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Starts, watches and kills one pybullet simulation worker per training session.",
     )
     app.state.supervisor = supervisor
+    # innermost of the user middleware: inside the kit's (request id, metrics, body limit), before FastAPI's router
+    if settings.fast_call:
+        app.user_middleware.append(Middleware(CallFastPath))
     return app
 
 

@@ -44,7 +44,9 @@ class CallRequest(BaseModel):
     command: str = Field(min_length=1, max_length=64)
     args: dict[str, Any] = Field(default_factory=dict)
     generation: int | None = Field(default=None, ge=1, description="the generation the client's episode started on")
-    timeout_s: float | None = Field(default=None, gt=0, description="per-call timeout; the manager's default if absent")
+    timeout_s: float | None = Field(
+        default=None, ge=0.01, description="per-call timeout in seconds (at least 0.01: a call that overruns it ends "
+        "the worker); the manager's default if absent")
 
 
 class CallReply(BaseModel):

@@ -37,10 +37,12 @@ class Pose(BaseModel):
     @classmethod
     def _quat_ok(cls, v: list[float]) -> list[float]:
         _finite(v, "quaternion")
-        n = math.sqrt(sum(c * c for c in v))
-        if n < 1e-9:
+        big = max(abs(c) for c in v)
+        if big < 1e-9:
             raise ValueError(f"expected a non-zero quaternion, got {v!r}")
-        return [c / n for c in v]
+        scaled = [c / big for c in v]  # no overflow for huge components (a sum of squares gave inf, then 0s)
+        n = math.hypot(*scaled)
+        return [c / n for c in scaled]
 
 
 class Mesh(BaseModel):

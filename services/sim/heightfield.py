@@ -52,25 +52,28 @@ def height_field(client: int, field: PlayField, *, ignore: Iterable[int] = (), m
     n = len(centers)
     top = field.table_z + field.ray_height
     bottom = field.table_z - 0.01
-    start_z = np.full(n, top)
-    heights = np.zeros(n)
-    todo = np.arange(n)
+    # plain Python lists from here: per-element numpy access cost more than the ray casts (measured)
+    xy = centers.tolist()
+    start_z = [top] * n
+    heights = [0.0] * n
+    todo = list(range(n))
     for _ in range(max_passes):
-        if todo.size == 0:
+        if not todo:
             break
-        froms = [(float(centers[k, 0]), float(centers[k, 1]), float(start_z[k])) for k in todo]
-        tos = [(float(centers[k, 0]), float(centers[k, 1]), bottom) for k in todo]
+        froms = [(xy[k][0], xy[k][1], start_z[k]) for k in todo]
+        tos = [(xy[k][0], xy[k][1], bottom) for k in todo]
         hits = p.rayTestBatch(froms, tos, physicsClientId=client)
         again = []
         for k, hit in zip(todo, hits, strict=True):
-            body, link, pos = hit[0], hit[1], hit[3]
+            body, link, z = hit[0], hit[1], hit[3][2]
             if body < 0:
                 continue
             if body in ignored:
                 aabb_min, _ = p.getAABB(body, link, physicsClientId=client)
-                start_z[k] = min(pos[2], aabb_min[2]) - 1e-4
+                start_z[k] = min(z, aabb_min[2]) - 1e-4
                 again.append(k)
                 continue
-            heights[k] = max(0.0, pos[2] - field.table_z)
-        todo = np.asarray(again, dtype=np.int64)
-    return heights.reshape(field.cells)
+            h = z - field.table_z
+            heights[k] = h if h > 0.0 else 0.0
+        todo = again
+    return np.array(heights).reshape(field.cells)

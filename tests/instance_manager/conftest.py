@@ -18,10 +18,17 @@ import httpx
 import psutil
 import pytest
 
+from services.process import set_parent_death_signal
 from tests.instance_manager.scenes import TEST_SCENES
 from tests.support.server import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when this process dies, so that a killed run leaves no manager
+    (the manager then ends its workers)."""
+    set_parent_death_signal(signal.SIGTERM)
 TOKEN = "test-token"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
 
@@ -52,7 +59,7 @@ class Manager:
         data_dir.mkdir(parents=True, exist_ok=True)
         with open(self.log, "ab") as log:
             self.proc = subprocess.Popen([sys.executable, "-m", "instance_manager"], cwd=ROOT, env=env,
-                                         stdout=log, stderr=log, start_new_session=True)
+                                         stdout=log, stderr=log, start_new_session=True, preexec_fn=_die_with_parent)
         self.url = f"http://127.0.0.1:{self.port}"
         self.client = httpx.Client(base_url=self.url, timeout=30)
         deadline = time.monotonic() + 20

@@ -67,9 +67,10 @@ class CrashyScene(Scene):
 
     @command(Seconds)
     def hang(self, args: Seconds) -> dict[str, float]:
-        """Sleep (the heartbeat thread goes on: only the call timeout catches this)."""
+        """Sleep (the heartbeat thread goes on: only the call timeout catches this); say when (unix time)."""
+        started = time.time()
         time.sleep(args.seconds)
-        return {"slept": args.seconds}
+        return {"slept": args.seconds, "started": started, "ended": time.time()}
 
     @command(Seconds)
     def spin(self, args: Seconds) -> dict[str, int]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import zipfile
 from collections.abc import Iterator
+from typing import Any
 
 import psutil
 import pytest
@@ -48,9 +49,10 @@ def test_list_and_get_show_state_and_resources(manager: Manager) -> None:
     b = manager.start("s-list-b")
     listed = {i["id"]: i for i in manager.client.get("/instances").json()["instances"]}
     assert {a["id"], b["id"]} <= set(listed)
-    info = manager.wait_for(a["id"], lambda i: i["rss_bytes"] > 0 and i["last_heartbeat_age_s"] is not None)
-    assert info["session"] == "s-list-a" and info["scene"] == "crashy"
-    assert info["last_heartbeat_age_s"] < 0.75 and info["uptime_s"] > 0
+    # heartbeats every 0.05 s: a fresh one shows up (waited for, so a busy box cannot fail it by a late beat)
+    info = manager.wait_for(a["id"], lambda i: i["rss_bytes"] > 0 and i["last_heartbeat_age_s"] is not None
+                            and i["last_heartbeat_age_s"] < 0.75)
+    assert info["session"] == "s-list-a" and info["scene"] == "crashy" and info["uptime_s"] > 0
     assert manager.client.get("/instances/nope").status_code == 404
 
 
@@ -191,3 +193,37 @@ def test_events_since_filters_and_orders(manager: Manager) -> None:
     assert kinds[:2] == ["starting", "running"]
     seqs = [e["seq"] for e in events]
     assert seqs == sorted(seqs) and all(s > last for s in seqs)
+
+
+def test_call_fast_path_answers_like_fastapis_router(manager: Manager, fresh_manager: Any) -> None:
+    """The manager answers the call route without FastAPI's router (``fast_call``); with it off, every reply --
+    status, body, request id header, metrics label -- is the same."""
+    plain: Manager = fresh_manager(fast_call="false")
+    bodies: list[Any] = [
+        {"command": "echo", "args": {"value": [1, "x"]}}, {"command": "nope"}, {"command": "echo", "args": {"z": 1}},
+        {"command": "echo", "generation": 7}, {"command": "boom"}, b"{bad", b"[]", {"command": "echo", "timeout_s": 0},
+    ]
+    answers = []
+    for m in (manager, plain):
+        iid = m.start("s-fast")["id"]
+        got = []
+        for body in [*bodies, None]:
+            path = f"/instances/{iid if body is not None else 'unknown'}/call"
+            kw: dict[str, Any] = {"content": body} if isinstance(body, bytes) else {"json": body or {"command": "x"}}
+            r = m.client.post(path, headers={"x-request-id": "rid-1"}, **kw)
+            reply = r.json()
+            reply.pop("id", None)
+            if isinstance(reply.get("content"), dict):
+                reply["content"].pop("pid")
+            if "worker_error" in reply:
+                reply["worker_error"] = reply["worker_error"]["type"]
+            if "detail" in reply:
+                reply["detail"] = reply["detail"].replace(iid, "<id>")
+            got.append((r.status_code, r.headers["x-request-id"], reply))
+        metrics = m.client.get("/metrics").text
+        assert 'method="POST",route="/instances/{instance_id}/call",service="instance_manager",status="200"' \
+            in metrics
+        answers.append(got)
+        m.client.delete("/instances", headers=AUTH)
+    assert answers[0] == answers[1]
+    assert [a[0] for a in answers[0]] == [200, 404, 422, 409, 502, 422, 422, 422, 404]

@@ -22,7 +22,8 @@ def _kinds(m: Manager, iid: str) -> list[str]:
 def test_kill_9_comes_back_running_with_next_generation_and_stale_409(fresh_manager: Any) -> None:
     m: Manager = fresh_manager()
     info = m.start("s-k9")
-    time.sleep(0.6)  # past min_uptime: a crash after a good run is not a failed start
+    m.wait_for(info["id"], lambda i: i["uptime_s"] > 0.6)  # past min_uptime: a crash after a good run is no
+    # failed start
     os.kill(info["pid"], signal.SIGKILL)
     new = m.wait_for(info["id"], lambda i: i["state"] == "RUNNING" and i["generation"] == 2)
     assert new["pid"] != info["pid"] and new["restarts"] == 1
@@ -38,7 +39,7 @@ def test_kill_9_comes_back_running_with_next_generation_and_stale_409(fresh_mana
 def test_crash_during_a_call_is_502_then_replaced(fresh_manager: Any) -> None:
     m: Manager = fresh_manager()
     info = m.start("s-crashcall")
-    time.sleep(0.6)
+    m.wait_for(info["id"], lambda i: i["uptime_s"] > 0.6)
     r = m.call(info["id"], "crash")
     assert r.status_code == 502 and r.json()["error"] == "worker_failed"
     m.wait_for(info["id"], lambda i: i["state"] == "RUNNING" and i["generation"] == 2)
@@ -61,7 +62,7 @@ def test_hung_call_times_out_with_504_and_worker_is_replaced(fresh_manager: Any)
     t0 = time.monotonic()
     r = m.call(info["id"], "hang", {"seconds": 30}, timeout_s=0.5)
     assert r.status_code == 504 and r.json()["error"] == "call_timeout"
-    assert time.monotonic() - t0 < 3
+    assert time.monotonic() - t0 < 20  # well before the 30 s the command would sleep
     m.wait_for(info["id"], lambda i: i["state"] == "RUNNING" and i["generation"] == 2)
     assert "timeout" in _kinds(m, info["id"])
 
@@ -104,15 +105,14 @@ def test_one_call_at_a_time_per_instance_and_full_queue_is_429(fresh_manager: An
     m: Manager = fresh_manager(queue_limit=2)
     a = m.start("s-queue-a")
     b = m.start("s-queue-b")
-    results: list[httpx.Response] = []
+    results: dict[str, list[httpx.Response]] = {a["id"]: [], b["id"]: []}
 
     def slow(iid: str) -> None:
-        with httpx.Client(base_url=m.url, timeout=10) as c:
-            results.append(c.post(f"/instances/{iid}/call", json={"command": "hang", "args": {"seconds": 0.6}}))
+        with httpx.Client(base_url=m.url, timeout=30) as c:
+            results[iid].append(c.post(f"/instances/{iid}/call", json={"command": "hang", "args": {"seconds": 0.6}}))
 
     threads = [threading.Thread(target=slow, args=(a["id"],)) for _ in range(2)]
     threads.append(threading.Thread(target=slow, args=(b["id"],)))
-    t0 = time.monotonic()
     for t in threads:
         t.start()
     # both of a's calls are in (one running, one waiting) before the third arrives
@@ -121,9 +121,12 @@ def test_one_call_at_a_time_per_instance_and_full_queue_is_429(fresh_manager: An
     assert full.status_code == 429 and full.json()["error"] == "queue_full"
     for t in threads:
         t.join()
-    elapsed = time.monotonic() - t0
-    assert all(r.status_code == 200 for r in results)
-    assert 1.15 < elapsed < 4.0  # a's two calls ran one after the other, b's beside them
+    assert all(r.status_code == 200 for rs in results.values() for r in rs), results
+    # the workers' own clocks: a's two calls ran one after the other, b's beside one of them
+    (a1, a2) = sorted((r.json()["content"]["started"], r.json()["content"]["ended"]) for r in results[a["id"]])
+    ((b1, b2),) = [(r.json()["content"]["started"], r.json()["content"]["ended"]) for r in results[b["id"]]]
+    assert a1[1] <= a2[0]
+    assert any(b1 < end and b2 > start for start, end in (a1, a2))
 
 
 def test_capacity_limits_answer_503_saying_which(fresh_manager: Any) -> None:

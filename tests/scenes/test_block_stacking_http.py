@@ -3,12 +3,14 @@ actions answered 422 before they reach the worker, clipping reported, the same s
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import signal
 import subprocess
 import sys
 import time
+import zipfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -16,10 +18,17 @@ from typing import Any
 import httpx
 import pytest
 
+from services.process import set_parent_death_signal
 from tests.scenes.test_block_stacking import action_at
 from tests.support.server import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when this process dies, so that a killed run leaves no manager
+    (the manager then ends its workers)."""
+    set_parent_death_signal(signal.SIGTERM)
 
 
 @pytest.fixture(scope="module")
@@ -30,7 +39,7 @@ def manager(tmp_path_factory: pytest.TempPathFactory) -> Iterator[httpx.Client]:
            "DEEPBUILDER_MANAGER_PORT": str(port), "DEEPBUILDER_MANAGER_DATA_DIR": str(data)}
     with open(data / "manager.log", "ab") as log:
         proc = subprocess.Popen([sys.executable, "-m", "instance_manager"], cwd=ROOT, env=env, stdout=log,
-                                stderr=log, start_new_session=True)
+                                stderr=log, start_new_session=True, preexec_fn=_die_with_parent)
     client = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=60)
     try:
         deadline = time.monotonic() + 30
@@ -105,3 +114,21 @@ def test_same_seed_same_run_over_http(manager: httpx.Client) -> None:
         for key in ("collision", "reachable", "height_field", "tower_height_after", "tcp_block_distance", "stuck"):
             assert a[key] == b[key], key
     assert not math.isnan(runs[0][0]["tower_height_after"])
+
+
+def test_screenshots_per_action_come_back_from_the_images_route(manager: httpx.Client) -> None:
+    manager.delete("/instances", headers={"Authorization": "Bearer t"})  # room under max_instances
+    r = manager.post("/instances", json={"session": "stack-shots", "scene": "block_stacking",
+                                         "config": {"screenshots": True, "screenshot_size": [64, 48]}})
+    assert r.status_code == 201, r.text
+    inst = r.json()["id"]
+    _call(manager, inst, "reset", {"seed": 1})
+    names = [_call(manager, inst, "act", {"action": a}).json()["content"]["screenshot"]
+             for a in (action_at(-0.7, 0.0, 0.3), [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])]
+    z = manager.get(f"/instances/{inst}/images")
+    assert z.status_code == 200 and z.headers["content-type"] == "application/zip"
+    with zipfile.ZipFile(io.BytesIO(z.content)) as zf:
+        assert sorted(zf.namelist()) == sorted(names) and len(set(names)) == 2
+        assert zf.read(names[0])[:8] == b"\x89PNG\r\n\x1a\n"
+    plain = _instance(manager, "stack-noshots")  # off by default
+    assert "screenshot" not in _call(manager, plain, "act", {"action": [0.0] * 6}).json()["content"]

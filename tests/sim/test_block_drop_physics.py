@@ -131,6 +131,23 @@ def test_overlapping_drop_and_too_many_blocks_are_refused(tmp_path: Path) -> Non
         s.close()
 
 
+@pytest.mark.parametrize("pos", [(1e300, 0.0, 0.1), (0.0, 0.0, 1e5), (0.0, 0.0, -50.0), (3.9, 0.0, 0.1)])
+def test_drop_outside_the_world_is_refused_not_a_fault(scene: BlockDropScene, pos: tuple[float, ...]) -> None:
+    """A pose the world would lose at once (flying off, below the floor) is bad input, not a faulty simulation
+    that gets the instance reset."""
+    with pytest.raises(InvalidInput, match="position within"):
+        drop(scene, *pos)
+    assert scene.blocks == [] and scene.check_health() is None
+    assert drop(scene, 2.7, 0.0, 0.1)["rested"]  # inside the drop box, off the table: lands on the floor
+    assert scene.check_health() is None
+
+
+def test_huge_quaternion_components_are_normalised_without_overflow(scene: BlockDropScene) -> None:
+    out = scene.drop(DropArgs(pose=Pose(position=[0.0, 0.0, 0.2], quaternion=[1.7e308, 1.7e308, 1e300, 0.0])))
+    assert out["rested"] and scene.check_health() is None
+    assert sum(c * c for c in out["pose"]["quaternion"]) == pytest.approx(1.0)
+
+
 def test_block_off_the_table_lands_on_the_floor_and_is_healthy(scene: BlockDropScene) -> None:
     out = drop(scene, 1.2, 0.0, 0.1)  # beyond the 1.6 m table's edge
     assert out["rested"] and out["pose"]["position"][2] == pytest.approx(-0.75 + 0.04, abs=0.003)

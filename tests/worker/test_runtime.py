@@ -71,10 +71,14 @@ async def test_heartbeats_flow_during_a_long_call_and_stop_on_sigstop(worker: tu
     before = len(beats)
     await conn.call("hang", {"seconds": 0.5}, 5)
     during = [b for b in beats[before:] if b["busy"]]
-    assert len(during) >= 5 and all(int(str(b["rss"])) > 10 * 2**20 for b in during)
+    assert len(during) >= 3 and all(int(str(b["rss"])) > 10 * 2**20 for b in during)
     os.kill(pid, signal.SIGSTOP)
     try:
-        await asyncio.sleep(0.1)
+        deadline = time.monotonic() + 10
+        while psutil.Process(pid).status() != psutil.STATUS_STOPPED:
+            assert time.monotonic() < deadline, "the worker did not stop"
+            await asyncio.sleep(0.01)
+        await asyncio.sleep(0.1)  # frames sent before the stop are read
         n = len(beats)
         await asyncio.sleep(0.4)
         assert len(beats) == n

@@ -8,11 +8,13 @@ from fastapi import APIRouter, Query
 
 from instance_manager.api.deps import SupervisorDep
 from instance_manager.models import EventsOut
+from services.openapi import error_responses
 
 router = APIRouter(tags=["events"])
 
 
-@router.get("/events", response_model=EventsOut, summary="Lifecycle and watchdog events after `since`")
+@router.get("/events", response_model=EventsOut, summary="Lifecycle and watchdog events after `since`",
+            responses=error_responses(422))
 async def list_events(
     sup: SupervisorDep,
     since: Annotated[int, Query(ge=0, description="return events with seq above this")] = 0,

@@ -17,17 +17,30 @@ from instance_manager.supervisor import Supervisor
 from services.app import OrjsonResponse
 from services.auth import TokenDep
 from services.errors import InvalidInput, NotFound
+from services.openapi import error_responses
 
-router = APIRouter(prefix="/instances", tags=["instances"])
+router = APIRouter(prefix="/instances", tags=["instances"], responses=error_responses(422))
 
-_ERRORS: dict[int | str, dict[str, Any]] = {
-    404: {"description": "unknown instance or command"},
-    409: {"description": "stale generation (body has the current one) or instance not running"},
-    422: {"description": "malformed body or args that the command's model refuses"},
-    429: {"description": "the instance's call queue is full"},
-    502: {"description": "the worker failed (its exception and traceback in worker_error)"},
-    504: {"description": "the call overran its timeout; the worker is replaced"},
-}
+
+def _documented(**descriptions: str) -> dict[int | str, dict[str, Any]]:
+    """The kit's error body for each status named ``e<status>=description``."""
+    out = error_responses(*(int(k[1:]) for k in descriptions))
+    for key, text in descriptions.items():
+        out[int(key[1:])]["description"] = text
+    return out
+
+
+_UNKNOWN = "unknown instance id"
+_TOKEN = "missing or wrong bearer token"
+_ERRORS = _documented(
+    e404="unknown instance or command",
+    e409="stale generation (body has the current one) or instance not running",
+    e413="request body too large",
+    e422="malformed body or args that the command's model refuses",
+    e429="the instance's call queue is full",
+    e502="the worker failed (its exception and traceback in worker_error)",
+    e504="the call overran its timeout; the worker is replaced",
+)
 
 
 def _validation_text(exc: ValidationError) -> str:
@@ -39,7 +52,10 @@ def _validation_text(exc: ValidationError) -> str:
 
 @router.post("", status_code=201, response_model=InstanceOut, summary="Start an instance for a session",
              responses={200: {"model": InstanceOut, "description": "the session's live instance (reused)"},
-                        503: {"description": "capacity: max_instances or memory budget"}})
+                        **_documented(e400="body not decodable as JSON text", e404="unknown scene",
+                                      e409="the session's live instance has another config",
+                                      e413="request body too large", e422="malformed body or invalid config",
+                                      e503="capacity: max_instances or memory budget")})
 async def create_instance(body: InstanceCreate, sup: SupervisorDep, response: Response) -> dict[str, Any]:
     inst, created = await sup.create(body.session, body.scene, body.config)
     response.status_code = 201 if created else 200
@@ -51,23 +67,26 @@ async def list_instances(sup: SupervisorDep) -> dict[str, Any]:
     return {"instances": [i.describe() for i in sup.all()]}
 
 
-@router.get("/{instance_id}", response_model=InstanceOut, summary="One instance")
+@router.get("/{instance_id}", response_model=InstanceOut, summary="One instance", responses=_documented(e404=_UNKNOWN))
 async def get_instance(instance_id: str, sup: SupervisorDep) -> dict[str, Any]:
     return sup.get(instance_id).describe()
 
 
-@router.delete("/{instance_id}", response_model=InstanceOut, summary="Kill one instance (Kill_<pid>)")
+@router.delete("/{instance_id}", response_model=InstanceOut, summary="Kill one instance (Kill_<pid>)",
+               responses=_documented(e401=_TOKEN, e404=_UNKNOWN))
 async def delete_instance(instance_id: str, sup: SupervisorDep, _: TokenDep) -> dict[str, Any]:
     return (await sup.delete(instance_id)).describe()
 
 
-@router.delete("", response_model=InstancesOut, summary="Kill every instance (Kill_all)")
+@router.delete("", response_model=InstancesOut, summary="Kill every instance (Kill_all)",
+               responses=_documented(e401=_TOKEN))
 async def delete_all(sup: SupervisorDep, _: TokenDep) -> dict[str, Any]:
     return {"instances": [i.describe() for i in await sup.delete_all()]}
 
 
 @router.post("/{instance_id}/restart", response_model=InstanceOut,
-             summary="A fresh worker process, generation + 1 (Restart_<pid>)")
+             summary="A fresh worker process, generation + 1 (Restart_<pid>)",
+             responses=_documented(e401=_TOKEN, e404=_UNKNOWN))
 async def restart_instance(instance_id: str, sup: SupervisorDep, _: TokenDep) -> dict[str, Any]:
     inst = sup.get(instance_id)
     await inst.restart("restart on request")
@@ -112,7 +131,8 @@ async def call_instance(instance_id: str, request: Request) -> OrjsonResponse:
 
 
 @router.get("/{instance_id}/images", summary="Zip of the session's screenshots (Images)",
-            response_class=Response, responses={200: {"content": {"application/zip": {}}}})
+            response_class=Response,
+            responses={200: {"content": {"application/zip": {}}}, **_documented(e404=_UNKNOWN, e422="bad query")})
 async def get_images(
     instance_id: str, sup: SupervisorDep,
     clear: Annotated[bool, Query(description="delete the images once zipped, as the original did")] = False,

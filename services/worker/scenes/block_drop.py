@@ -87,6 +87,10 @@ class BlockDropScene(Scene):
         half = max(config.table_size) / 2 + 3.0
         self.bounds_min = (-half, -half, -config.table_height - 0.5)
         self.bounds_max = (half, half, 5.0)
+        #: where a block may be dropped: a metre inside the world's bounds, above the floor (a block dropped
+        #: further out would be a faulty world at once and get the instance reset, for a typo)
+        self.drop_min = (-half + 1.0, -half + 1.0, -config.table_height)
+        self.drop_max = (half - 1.0, half - 1.0, 3.0)
 
     # ------------------------------------------------------------------ commands
     @command(ResetArgs)
@@ -104,6 +108,10 @@ class BlockDropScene(Scene):
         """Add a block at ``pose`` and simulate until every block rests (or ``max_time_s``)."""
         if len(self.blocks) >= self.cfg.max_blocks:
             raise InvalidInput(f"expected at most {self.cfg.max_blocks} blocks (max_blocks), got one more")
+        pos = args.pose.position
+        if not all(lo <= v <= hi for lo, v, hi in zip(self.drop_min, pos, self.drop_max, strict=True)):
+            raise InvalidInput(f"expected a position within {list(self.drop_min)}..{list(self.drop_max)} m, "
+                               f"got {pos}")
         started = time.perf_counter()
         body = world.create_block(self.client, self.block_spec, args.pose.position, args.pose.quaternion)
         clash = world.penetrations(self.client, body, [self.table, self.floor, *self.blocks])
