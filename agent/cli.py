@@ -1,0 +1,216 @@
+"""``deepbuilder``: train, evaluate, pre-collect and plot (the console script ``agent.cli:main``).
+
+Examples::
+
+    deepbuilder precollect --plays 1000 --n-envs 2 --out data/random_1000.npz
+    deepbuilder train --algo sac --plays 3000 --buffer data/random_1000.npz --run-dir runs/sac
+    deepbuilder train --resume --run-dir runs/sac --plays 4000
+    deepbuilder eval runs/sac --episodes 20
+    deepbuilder plot SAC=runs/sac TD3=runs/td3 --out runs/curves.png
+
+``--env deepbuilder/BlockStacking-v0`` goes through the instance manager (``--manager-url``, token
+from ``--token`` or ``DEEPBUILDER_TOKEN``); the default, ``deepbuilder/BlockStackingLocal-v0``, runs the
+scene in-process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+from services.logging import configure_logging
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_ENV = "deepbuilder/BlockStackingLocal-v0"
+
+
+def _env_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("environment")
+    g.add_argument("--env", default=DEFAULT_ENV, help="env id (see agent.envs.ENV_IDS)")
+    g.add_argument("--manager-url", default="http://127.0.0.1:8000")
+    g.add_argument("--token", default=None, help="bearer token (default: $DEEPBUILDER_TOKEN)")
+    g.add_argument("--config", default="{}", help="the scene's config as JSON")
+    g.add_argument("--screenshots", action="store_true", help="screenshot every action (off by default)")
+    g.add_argument("--obs-noise", type=float, default=None, help="std of the observation noise")
+    g.add_argument("--scene-target", default=None, help="in-process ids: another scene class, 'module:Class'")
+
+
+def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    from agent.envs import ENVS, scene_api
+
+    spec = {e.id: e for e in ENVS}.get(args.env)
+    config = json.loads(args.config)
+    if not isinstance(config, dict):
+        raise SystemExit(f"expected --config to be a JSON object, got {args.config!r}")
+    if args.screenshots:
+        config[scene_api.SCREENSHOT_CONFIG_KEY] = True
+    kwargs: dict[str, Any] = {"config": config}
+    if spec is None or spec.needs_manager:
+        kwargs["manager_url"] = args.manager_url
+        token = args.token or os.environ.get("DEEPBUILDER_TOKEN")
+        if token:
+            kwargs["token"] = token
+    if args.obs_noise is not None:
+        kwargs["obs_noise_std"] = args.obs_noise
+    if args.scene_target:
+        kwargs["scene_target"] = args.scene_target
+    return kwargs
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from agent.train import TrainConfig, train
+
+    run_dir = Path(args.run_dir)
+    if args.resume:
+        cfg = TrainConfig.load(run_dir / "run.json")
+        if args.plays is not None:
+            cfg.plays = args.plays
+        cfg.progress_bar = not args.no_progress
+    else:
+        cfg = TrainConfig(
+            algo=args.algo,
+            run_dir=str(run_dir),
+            env_id=args.env,
+            env_kwargs=env_kwargs(args),
+            n_envs=args.n_envs,
+            plays=args.plays if args.plays is not None else 3000,
+            seed=args.seed,
+            session=args.session or f"{args.algo}-{run_dir.name}",
+            buffer=args.buffer,
+            buffer_size=args.buffer_size,
+            learning_starts=args.learning_starts,
+            checkpoint_every=args.checkpoint_every,
+            save_buffer=not args.no_save_buffer,
+            learning_rate=args.lr,
+            gamma=args.gamma,
+            batch_size=args.batch_size,
+            tau=args.tau,
+            device=args.device,
+            progress_bar=not args.no_progress,
+        )
+    result = train(cfg, resume=args.resume)
+    print(json.dumps(result))
+    return 0
+
+
+def cmd_precollect(args: argparse.Namespace) -> int:
+    import torch
+
+    from agent.precollect import collect_random
+    from agent.vec import make_vec_env
+
+    torch.set_num_threads(1)
+    out = Path(args.out)
+    venv = make_vec_env(args.env, args.n_envs, env_kwargs(args), session=args.session, seed=args.seed)
+    try:
+        data, figures = collect_random(
+            venv, args.plays, seed=args.seed, plays_csv=out.with_suffix(".plays.csv"), progress=not args.no_progress
+        )
+    finally:
+        venv.close()
+    path = data.save(out, meta={"env": args.env, **figures})
+    print(json.dumps({"out": str(path), **figures}))
+    return 0
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    from agent.evaluate import evaluate, load_policy
+
+    model = None if args.random else load_policy(args.model, algo=args.algo)
+    env_id, kwargs = args.env, env_kwargs(args)
+    run_json = Path(args.model) / "run.json" if args.model else None
+    if run_json is not None and run_json.exists() and not args.env_given:
+        run = json.loads(run_json.read_text())
+        env_id, kwargs = run["env_id"], run["env_kwargs"]
+    result = evaluate(model, env_id, kwargs, episodes=args.episodes, seed=args.seed, deterministic=not args.stochastic)
+    if args.out:
+        Path(args.out).write_text(json.dumps(result, indent=2))
+    print(json.dumps(result["summary"]))
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from agent.plots import plot_runs
+
+    runs: dict[str, str] = {}
+    for item in args.runs:
+        label, sep, path = item.partition("=")
+        runs[label if sep else Path(item).name] = path if sep else item
+    print(plot_runs(runs, args.out, window=args.window))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="deepbuilder", description=__doc__.split("\n")[0])
+    parser.add_argument("--log-level", default="INFO")
+    sub = parser.add_subparsers(dest="cmd", required=True)
+
+    t = sub.add_parser("train", help="train SAC or TD3 (paper defaults)")
+    t.add_argument("--algo", choices=("sac", "td3"), default="sac")
+    t.add_argument("--run-dir", default="runs/sac")
+    t.add_argument("--plays", type=int, default=None, help="total plays of the run (default 3000)")
+    t.add_argument("--n-envs", type=int, default=1, help="parallel sessions")
+    t.add_argument("--buffer", default=None, help="pre-collected transitions (.npz) to start from")
+    t.add_argument("--buffer-size", type=int, default=None)
+    t.add_argument("--learning-starts", type=int, default=None)
+    t.add_argument("--checkpoint-every", type=int, default=50, help="plays between checkpoints")
+    t.add_argument("--no-save-buffer", action="store_true", help="checkpoint the model only")
+    t.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its checkpoint")
+    t.add_argument("--session", default=None)
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--lr", type=float, default=3e-4)
+    t.add_argument("--gamma", type=float, default=0.99)
+    t.add_argument("--batch-size", type=int, default=256)
+    t.add_argument("--tau", type=float, default=0.005)
+    t.add_argument("--device", default="cpu")
+    t.add_argument("--no-progress", action="store_true")
+    _env_args(t)
+    t.set_defaults(fn=cmd_train)
+
+    c = sub.add_parser("precollect", help="random plays into a replay buffer on disk")
+    c.add_argument("--plays", type=int, default=1000)
+    c.add_argument("--n-envs", type=int, default=2)
+    c.add_argument("--out", default="data/random_plays.npz")
+    c.add_argument("--session", default="precollect")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--no-progress", action="store_true")
+    _env_args(c)
+    c.set_defaults(fn=cmd_precollect)
+
+    e = sub.add_parser("eval", help="tower heights over M deterministic episodes")
+    e.add_argument("model", nargs="?", default=None, help="run folder or model.zip")
+    e.add_argument("--algo", choices=("sac", "td3"), default=None)
+    e.add_argument("--episodes", type=int, default=10)
+    e.add_argument("--seed", type=int, default=1000)
+    e.add_argument("--random", action="store_true", help="random actions (baseline)")
+    e.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
+    e.add_argument("--out", default=None, help="write per-episode results as JSON")
+    _env_args(e)
+    e.set_defaults(fn=cmd_eval)
+
+    pl = sub.add_parser("plot", help="learning curves PNG, runs side by side")
+    pl.add_argument("runs", nargs="+", help="LABEL=RUN_DIR (or plays.csv)")
+    pl.add_argument("--out", default="runs/curves.png")
+    pl.add_argument("--window", type=int, default=50)
+    pl.set_defaults(fn=cmd_plot)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    args.env_given = "--env" in argv
+    configure_logging(args.log_level)
+    if args.cmd == "eval" and not args.random and args.model is None:
+        raise SystemExit("expected a run folder or model.zip to evaluate (or --random)")
+    return int(args.fn(args))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,46 @@
+"""Every env id of deepbuilder, in ONE list, registered with Gymnasium on import of ``agent.envs``.
+
+* ``deepbuilder/BlockStacking-v0``: the ``block_stacking`` scene through the instance manager over HTTP
+  (kwargs ``manager_url`` = ``http://127.0.0.1:8000``, ``session``, ``token``, ``config`` = the scene's config).
+* ``deepbuilder/BlockStackingLocal-v0``: the same scene code in this process, without HTTP.
+
+Tests run ``check_env`` and a seeded replay over :data:`ENV_IDS`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    id: str
+    entry_point: str
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    #: "http" ids need a running instance manager
+    needs_manager: bool = False
+
+
+ENVS: tuple[EnvSpec, ...] = (
+    EnvSpec(
+        "deepbuilder/BlockStacking-v0",
+        "agent.envs.block_stacking:BlockStackingEnv",
+        {"backend": "http", "manager_url": "http://127.0.0.1:8000"},
+        needs_manager=True,
+    ),
+    EnvSpec("deepbuilder/BlockStackingLocal-v0", "agent.envs.block_stacking:BlockStackingEnv", {"backend": "local"}),
+)
+ENV_IDS: tuple[str, ...] = tuple(e.id for e in ENVS)
+
+
+def register_all() -> None:
+    """Register every id (idempotent). The env truncates itself after 20 drops: no TimeLimit wrapper."""
+    for spec in ENVS:
+        if spec.id not in gym.registry:
+            gym.register(id=spec.id, entry_point=spec.entry_point, kwargs=dict(spec.kwargs))
+
+
+register_all()

@@ -1,0 +1,174 @@
+"""The block stacking env (case study A): a UR10 drops up to 20 blocks to build a tower.
+
+* Action: 6 joint values in [-1, 1] (the scene maps them to angles: axes 1-2 +-90 deg, 3-6 +-180 deg).
+* Observation: the 12 x 12 height field of the play field, divided by ``height_scale_m`` and
+  flattened to 144 values, plus Gaussian noise of ``obs_noise_std`` (the paper adds noise to the
+  state against over-fitting to the empty table; noise comes from the env's seeded RNG).
+* Reward: :func:`agent.rewards.shaped_reward` of the step's info (replaceable via ``reward_fn``).
+* Episode: ``max_drops`` actions (20, as in the paper), ended by truncation; never terminated.
+* Faults: a restarted instance (409) or a worker that does not answer ends the episode by
+  truncation with ``info["instance_restarted"]`` / ``info["worker_fault"]``; the next ``reset``
+  opens the session's instance again. A training run never dies of a worker fault.
+
+The env is split like panda-gym: the *sim* is the scene behind a backend, the *task* is the
+reward function, the env composes them.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from agent.envs import scene_api
+from agent.envs.backends import Backend, HttpBackend, LocalBackend
+from agent.errors import InstanceRestarted, InvalidAction, WorkerFault
+from agent.rewards import RewardFn, shaped_reward
+
+logger = logging.getLogger(__name__)
+
+OBS_LOW, OBS_HIGH = -1.0, 2.0
+
+
+class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
+    metadata = {"render_modes": []}
+
+    def __init__(
+        self,
+        backend: Literal["http", "local"] | Backend = "http",
+        manager_url: str = "http://127.0.0.1:8000",
+        session: str | None = None,
+        token: str | None = None,
+        config: dict[str, Any] | None = None,
+        max_drops: int = 20,
+        obs_noise_std: float = 0.01,
+        height_scale_m: float = scene_api.HEIGHT_SCALE_M,
+        reward_fn: RewardFn | None = None,
+        timeout_s: float = 60.0,
+        reset_retries: int = 5,
+        retry_pause_s: float = 1.0,
+        session_dir: str | Path | None = None,
+        scene_target: str = scene_api.SCENE_TARGET,
+        scene: str = scene_api.SCENE,
+    ) -> None:
+        super().__init__()
+        if max_drops < 1:
+            raise ValueError(f"expected max_drops >= 1, got {max_drops}")
+        if obs_noise_std < 0:
+            raise ValueError(f"expected obs_noise_std >= 0, got {obs_noise_std}")
+        self.session = session or f"agent-{id(self):x}"
+        if backend == "http":
+            self.backend: Backend = HttpBackend(
+                manager_url=manager_url,
+                session=self.session,
+                scene=scene,
+                config=config,
+                token=token,
+                timeout_s=timeout_s,
+            )
+        elif backend == "local":
+            self.backend = LocalBackend(config=config, session_dir=session_dir, scene_target=scene_target)
+        elif isinstance(backend, str):
+            raise ValueError(f"expected backend 'http' or 'local', got {backend!r}")
+        else:
+            self.backend = backend
+        self.max_drops = max_drops
+        self.obs_noise_std = float(obs_noise_std)
+        self.height_scale_m = float(height_scale_m)
+        self.reward_fn: RewardFn = reward_fn or shaped_reward
+        self.reset_retries = reset_retries
+        self.retry_pause_s = retry_pause_s
+        n = scene_api.GRID[0] * scene_api.GRID[1]
+        self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, shape=(n,), dtype=np.float32)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        self._needs_open = True
+        self._drops = 0
+        self._obs = np.zeros(n, dtype=np.float32)
+        self._play: dict[str, Any] = {}
+        #: timings of the last step as the scene reported them, plus the client's round trip
+        self.last_timings: dict[str, float] = {}
+
+    # -- observation --------------------------------------------------------------------------
+    def _observe(self, height_field: np.ndarray) -> np.ndarray:
+        obs = height_field.reshape(-1) / self.height_scale_m
+        if self.obs_noise_std > 0:
+            obs = obs + self.np_random.normal(0.0, self.obs_noise_std, size=obs.shape)
+        return np.clip(obs, OBS_LOW, OBS_HIGH).astype(np.float32)
+
+    # -- gymnasium API ------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        scene_seed = int(self.np_random.integers(0, 2**31 - 1))
+        content = self._reset_scene(scene_seed)
+        self._drops = 0
+        self._play = {"return": 0.0, "collisions": 0, "growths": 0, "max_tower_height": 0.0, "seconds": {}}
+        self._obs = self._observe(scene_api.height_field_of(content))
+        return self._obs.copy(), {"scene_seed": scene_seed}
+
+    def _reset_scene(self, scene_seed: int) -> Any:
+        last: Exception | None = None
+        for attempt in range(self.reset_retries + 1):
+            try:
+                if self._needs_open:
+                    self.backend.open()
+                    self._needs_open = False
+                return self.backend.call(scene_api.RESET_COMMAND, {scene_api.SEED_ARG: scene_seed})
+            except (InstanceRestarted, WorkerFault) as exc:
+                last = exc
+                self._needs_open = True
+                logger.warning("session %s: reset attempt %d failed: %s", self.session, attempt + 1, exc)
+                time.sleep(self.retry_pause_s * min(2**attempt, 30))
+        raise WorkerFault(f"expected a reset within {self.reset_retries + 1} attempts, last error: {last}")
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        a = np.asarray(action, dtype=np.float64).reshape(-1)
+        if a.shape != (6,):
+            raise InvalidAction(f"expected 6 joint values, got shape {np.shape(action)}")
+        if not np.all(np.isfinite(a)):
+            raise InvalidAction(f"expected finite joint values, got {a.tolist()}")
+        self._drops += 1
+        t0 = time.perf_counter()
+        try:
+            content = self.backend.call(scene_api.STEP_COMMAND, {scene_api.ACTION_ARG: a.tolist()})
+        except (InstanceRestarted, WorkerFault) as exc:
+            restarted = isinstance(exc, InstanceRestarted)
+            logger.warning("session %s: episode abandoned (%s)", self.session, exc)
+            self._needs_open = True
+            info: dict[str, Any] = {"instance_restarted": restarted, "worker_fault": None if restarted else str(exc)}
+            info["play"] = dict(self._play, drops=self._drops, abandoned=True)
+            return self._obs.copy(), 0.0, False, True, info
+        rtt = time.perf_counter() - t0
+        step = scene_api.parse_step(content)
+        self.last_timings = dict(step.timings, client_round_trip_s=rtt)
+        seconds = self._play["seconds"]
+        for key, value in self.last_timings.items():
+            seconds[key] = seconds.get(key, 0.0) + value
+        terms = self.reward_fn(step)
+        self._obs = self._observe(step.height_field)
+        self._play["return"] += terms.total
+        self._play["collisions"] += int(step.collided)
+        self._play["growths"] += int(step.grew)
+        self._play["max_tower_height"] = max(self._play["max_tower_height"], step.tower_height)
+        info = step.as_info()
+        del info["timings"]  # wall-clock figures differ run to run; see ``last_timings``
+        info["reward_terms"] = terms.as_dict()
+        info["instance_restarted"] = False
+        truncated = self._drops >= self.max_drops
+        if truncated:
+            info["play"] = dict(
+                self._play, drops=self._drops, final_tower_height=step.tower_height, abandoned=False
+            )
+        return self._obs.copy(), float(terms.total), False, truncated, info
+
+    def save_images(self, dest: str | Path) -> Path | None:
+        """The session's screenshots (when the scene config switched them on) as a zip at ``dest``."""
+        return self.backend.images(Path(dest))
+
+    def close(self) -> None:
+        self.backend.close()
+        super().close()

@@ -1,0 +1,25 @@
+"""Errors of the agent (client side), on the kit's shallow hierarchy."""
+
+from __future__ import annotations
+
+from services.errors import Conflict, InvalidInput, Unavailable
+
+
+class InvalidAction(InvalidInput, ValueError):
+    """An action or call the scene refused (wrong length, NaN/inf, bad args): 422 through HTTP."""
+
+
+class InstanceRestarted(Conflict):
+    """The instance behind the episode was restarted (409 from the manager): the episode's world is gone."""
+
+    code = "instance_restarted"
+
+    def __init__(self, detail: str, *, generation: int | None = None) -> None:
+        super().__init__(detail, extra={"generation": generation})
+        self.generation = generation
+
+
+class WorkerFault(Unavailable):
+    """The worker or the manager failed to answer (5xx, timeout, connection error): retry after a reset."""
+
+    code = "worker_fault"

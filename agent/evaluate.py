@@ -1,0 +1,90 @@
+"""Evaluation: tower heights over M deterministic episodes of a trained policy (or of random actions)."""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from agent.envs import scene_api
+from agent.train import ALGOS
+
+logger = logging.getLogger(__name__)
+
+
+def load_policy(model_path: str | Path, algo: str | None = None, device: str = "cpu") -> Any:
+    """A saved SAC/TD3 model; ``algo`` is read from the run's ``run.json`` when not given."""
+    path = Path(model_path)
+    if path.is_dir():  # a run folder
+        if algo is None and (path / "run.json").exists():
+            algo = json.loads((path / "run.json").read_text())["algo"]
+        path = path / "checkpoint" / "model.zip"
+    if algo is None:
+        raise ValueError(f"expected --algo sac|td3 for {path} (no run.json next to it)")
+    return ALGOS[algo].load(path, device=device)
+
+
+def evaluate(
+    model: Any | None,
+    env_id: str = "deepbuilder/BlockStackingLocal-v0",
+    env_kwargs: dict[str, Any] | None = None,
+    episodes: int = 10,
+    seed: int = 1000,
+    deterministic: bool = True,
+) -> dict[str, Any]:
+    """Run ``episodes`` plays; ``model=None`` draws uniformly random actions (the baseline).
+
+    Returns per-episode rows and a summary; tower heights in m and in blocks (height / 8 cm)."""
+    import agent.envs  # noqa: F401  (registration)
+
+    torch.set_num_threads(1)
+    env = gym.make(env_id, **(env_kwargs or {}))
+    rows: list[dict[str, Any]] = []
+    try:
+        env.action_space.seed(seed)
+        for ep in range(episodes):
+            obs, _ = env.reset(seed=seed + ep)
+            done = False
+            info: dict[str, Any] = {}
+            while not done:
+                if model is None:
+                    action = env.action_space.sample()
+                else:
+                    action, _ = model.predict(obs, deterministic=deterministic)
+                obs, _, terminated, truncated, info = env.step(action)
+                done = terminated or truncated
+            play = info.get("play", {})
+            final_h = float(play.get("final_tower_height", play.get("max_tower_height", 0.0)))
+            rows.append(
+                {
+                    "episode": ep,
+                    "return": float(play.get("return", 0.0)),
+                    "final_tower_height_m": final_h,
+                    "max_tower_height_m": float(play.get("max_tower_height", 0.0)),
+                    "final_tower_blocks": scene_api.tower_blocks(final_h),
+                    "max_tower_blocks": scene_api.tower_blocks(float(play.get("max_tower_height", 0.0))),
+                    "collisions": int(play.get("collisions", 0)),
+                    "growths": int(play.get("growths", 0)),
+                    "abandoned": bool(play.get("abandoned", False)),
+                }
+            )
+    finally:
+        env.close()
+    blocks = np.array([r["final_tower_blocks"] for r in rows]) if rows else np.zeros(1)
+    summary = {
+        "episodes": len(rows),
+        "deterministic": deterministic,
+        "policy": "random" if model is None else type(model).__name__,
+        "mean_return": float(np.mean([r["return"] for r in rows])) if rows else 0.0,
+        "mean_tower_blocks": float(blocks.mean()),
+        "max_tower_blocks": int(max((r["max_tower_blocks"] for r in rows), default=0)),
+        "mean_max_tower_height_m": float(np.mean([r["max_tower_height_m"] for r in rows])) if rows else 0.0,
+        "mean_collisions": float(np.mean([r["collisions"] for r in rows])) if rows else 0.0,
+    }
+    logger.info("eval: %s", summary)
+    return {"summary": summary, "episodes": rows}

@@ -1,0 +1,149 @@
+"""Per-play logs and training callbacks (through stable-baselines3's logger, never print).
+
+A *play* is one episode of 20 drops. Every finished play becomes one row of ``plays.csv`` (append
+mode, so a resumed run continues the same file) and one set of ``play/*`` scalars in the
+trainer's logger (TensorBoard + CSV).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import shutil
+from pathlib import Path
+from typing import Any
+
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import KVWriter
+
+logger = logging.getLogger(__name__)
+
+PLAY_COLUMNS = (
+    "play",
+    "timesteps",
+    "return",
+    "max_tower_height",
+    "final_tower_height",
+    "collisions",
+    "growths",
+    "drops",
+    "abandoned",
+    "phase",
+)
+
+
+class AppendCSVOutputFormat(KVWriter):
+    """An SB3 ``KVWriter`` that appends rows with fixed columns (SB3's own CSV writer truncates)."""
+
+    def __init__(self, filename: str | Path, columns: tuple[str, ...] = PLAY_COLUMNS) -> None:
+        self.path = Path(filename)
+        self.columns = columns
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        self.file = self.path.open("a", newline="")
+        self.writer = csv.DictWriter(self.file, fieldnames=list(columns), extrasaction="ignore")
+        if new:
+            self.writer.writeheader()
+            self.file.flush()
+
+    def write(self, key_values: dict[str, Any], key_excluded: dict[str, tuple[str, ...]], step: int = 0) -> None:
+        self.writer.writerow({k: key_values.get(k, "") for k in self.columns})
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
+
+
+class PlayRecorder:
+    """Writes one row per finished play to ``plays.csv``."""
+
+    def __init__(self, path: str | Path, phase: str, start_play: int = 0) -> None:
+        self.out = AppendCSVOutputFormat(path)
+        self.phase = phase
+        self.plays = start_play
+
+    def record(self, play: dict[str, Any], timesteps: int) -> dict[str, Any]:
+        self.plays += 1
+        row = {
+            "play": self.plays,
+            "timesteps": timesteps,
+            "return": round(float(play.get("return", 0.0)), 6),
+            "max_tower_height": float(play.get("max_tower_height", 0.0)),
+            "final_tower_height": float(play.get("final_tower_height", play.get("max_tower_height", 0.0))),
+            "collisions": int(play.get("collisions", 0)),
+            "growths": int(play.get("growths", 0)),
+            "drops": int(play.get("drops", 0)),
+            "abandoned": int(bool(play.get("abandoned", False))),
+            "phase": self.phase,
+        }
+        self.out.write(row, {})
+        return row
+
+    def close(self) -> None:
+        self.out.close()
+
+
+class PlayCallback(BaseCallback):
+    """Logs every finished play and saves a checkpoint (model + replay buffer) every ``checkpoint_every`` plays."""
+
+    def __init__(
+        self,
+        run_dir: Path,
+        start_play: int = 0,
+        checkpoint_every: int = 50,
+        save_buffer: bool = True,
+        phase: str = "train",
+        stop_at_play: int | None = None,
+    ) -> None:
+        super().__init__()
+        #: SB3 collects whole ``train_freq`` rounds; stopping here keeps a run's budget of plays exact
+        self.stop_at_play = stop_at_play
+        self.run_dir = run_dir
+        self.recorder = PlayRecorder(run_dir / "plays.csv", phase=phase, start_play=start_play)
+        self.checkpoint_every = checkpoint_every
+        self.save_buffer = save_buffer
+        self._last_ckpt_play = start_play
+
+    @property
+    def plays(self) -> int:
+        return self.recorder.plays
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", ()):
+            play = info.get("play")
+            if play is None:
+                continue
+            row = self.recorder.record(play, self.num_timesteps)
+            for key in ("return", "max_tower_height", "collisions", "growths", "abandoned"):
+                self.logger.record_mean(f"play/{key}", row[key])
+            self.logger.record("play/count", row["play"])
+        if self.checkpoint_every > 0 and self.plays - self._last_ckpt_play >= self.checkpoint_every:
+            self.save_checkpoint()
+        return self.stop_at_play is None or self.plays < self.stop_at_play
+
+    def save_checkpoint(self) -> Path:
+        """Write the checkpoint next to the old one, then swap, so that a kill never leaves half of one."""
+        ckpt = self.run_dir / "checkpoint"
+        tmp, old = ckpt.with_name("checkpoint.tmp"), ckpt.with_name("checkpoint.old")
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        self.model.save(tmp / "model.zip")
+        if self.save_buffer and hasattr(self.model, "save_replay_buffer"):
+            self.model.save_replay_buffer(tmp / "replay_buffer.pkl")
+        state = {"plays": self.plays, "timesteps": int(self.num_timesteps)}
+        (tmp / "state.json").write_text(json.dumps(state))
+        if ckpt.exists():
+            ckpt.rename(old)
+        tmp.rename(ckpt)
+        shutil.rmtree(old, ignore_errors=True)
+        self._last_ckpt_play = self.plays
+        logger.info("checkpoint at play %d (%d actions) in %s", self.plays, self.num_timesteps, ckpt)
+        return ckpt
+
+    def _on_training_end(self) -> None:
+        self.logger.dump(self.num_timesteps)  # what was recorded since SB3's last dump (it stops mid-round)
+        self.save_checkpoint()
+
+    def close(self) -> None:
+        self.recorder.close()

@@ -1,0 +1,136 @@
+"""Pre-collection of random plays into a replay buffer on disk (the paper: 1000 random plays).
+
+The buffer is a compressed ``.npz`` of flat transitions (``obs``, ``next_obs``, ``actions``,
+``rewards``, ``terminated``) plus a JSON side-car; it is independent of the number of parallel
+sessions, so any run -- SAC or TD3, any ``n_envs`` -- can start from it (:func:`fill_replay_buffer`).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.vec_env import VecEnv
+from tqdm import tqdm
+
+from agent.logs import PlayRecorder
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class Transitions:
+    obs: np.ndarray  # (n, 144) float32
+    next_obs: np.ndarray  # (n, 144) float32
+    actions: np.ndarray  # (n, 6) float32
+    rewards: np.ndarray  # (n,) float32
+    terminated: np.ndarray  # (n,) bool
+
+    def __len__(self) -> int:
+        return len(self.rewards)
+
+    def save(self, path: str | Path, meta: dict[str, Any] | None = None) -> Path:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez_compressed(
+            path,
+            obs=self.obs,
+            next_obs=self.next_obs,
+            actions=self.actions,
+            rewards=self.rewards,
+            terminated=self.terminated,
+        )
+        path = path if path.suffix == ".npz" else path.with_name(path.name + ".npz")
+        path.with_suffix(".json").write_text(json.dumps({"transitions": len(self), **(meta or {})}, indent=2))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> Transitions:
+        with np.load(path) as data:
+            return cls(**{k: data[k] for k in ("obs", "next_obs", "actions", "rewards", "terminated")})
+
+
+def collect_random(
+    venv: VecEnv, plays: int, seed: int = 0, plays_csv: Path | None = None, progress: bool = True
+) -> tuple[Transitions, dict[str, Any]]:
+    """Run ``plays`` episodes of uniformly random actions over ``venv``; return the transitions and figures."""
+    import time
+
+    rng = np.random.default_rng(seed)
+    n = venv.num_envs
+    venv.seed(seed)
+    obs = np.asarray(venv.reset())
+    buf: dict[str, list[Any]] = {k: [] for k in ("obs", "next_obs", "actions", "rewards", "terminated")}
+    recorder = PlayRecorder(plays_csv, phase="random") if plays_csv is not None else None
+    done_plays, steps, t0 = 0, 0, time.perf_counter()
+    stats: dict[str, Any] = {"growths": 0, "collisions": 0, "abandoned": 0, "max_tower_height": 0.0}
+    seconds: dict[str, float] = {}
+    bar = tqdm(total=plays, desc="random plays", unit="play", disable=not progress)
+    while done_plays < plays:
+        actions = rng.uniform(-1.0, 1.0, size=(n, 6)).astype(np.float32)
+        next_obs_raw, rewards, dones, infos = venv.step(actions)
+        next_obs = np.asarray(next_obs_raw)
+        steps += n
+        real_next = next_obs.copy()
+        for i, info in enumerate(infos):
+            if dones[i] and "terminal_observation" in info:
+                real_next[i] = info["terminal_observation"]
+            terminated = bool(dones[i]) and not info.get("TimeLimit.truncated", False)
+            buf["obs"].append(obs[i])
+            buf["next_obs"].append(real_next[i])
+            buf["actions"].append(actions[i])
+            buf["rewards"].append(np.float32(rewards[i]))
+            buf["terminated"].append(np.bool_(terminated))
+            play = info.get("play")
+            if play is not None and done_plays < plays:
+                done_plays += 1
+                bar.update(1)
+                stats["growths"] += int(play.get("growths", 0))
+                stats["collisions"] += int(play.get("collisions", 0))
+                stats["abandoned"] += int(bool(play.get("abandoned")))
+                stats["max_tower_height"] = max(stats["max_tower_height"], float(play.get("max_tower_height", 0)))
+                for key, value in play.get("seconds", {}).items():
+                    seconds[key] = seconds.get(key, 0.0) + float(value)
+                if recorder is not None:
+                    recorder.record(play, steps)
+        obs = next_obs
+    bar.close()
+    if recorder is not None:
+        recorder.close()
+    elapsed = time.perf_counter() - t0
+    data = Transitions(
+        obs=np.asarray(buf["obs"], dtype=np.float32),
+        next_obs=np.asarray(buf["next_obs"], dtype=np.float32),
+        actions=np.asarray(buf["actions"], dtype=np.float32),
+        rewards=np.asarray(buf["rewards"], dtype=np.float32),
+        terminated=np.asarray(buf["terminated"], dtype=bool),
+    )
+    figures = {"plays": done_plays, "actions": steps, "seconds": elapsed, "n_envs": n, **stats}
+    #: summed over the sessions: scene phases (check, planning, physics, measure, total) and the client round trip
+    figures["mean_ms_per_action"] = {k: 1e3 * v / max(1, steps) for k, v in sorted(seconds.items())}
+    figures["actions_per_s"] = steps / elapsed if elapsed > 0 else float("nan")
+    logger.info("collected %d random plays (%d actions) in %.1f s", done_plays, steps, elapsed)
+    return data, figures
+
+
+def fill_replay_buffer(rb: ReplayBuffer, data: Transitions) -> int:
+    """Add the transitions to an SB3 replay buffer, ``rb.n_envs`` at a time; returns how many were added."""
+    k = rb.n_envs
+    rows = len(data) // k
+    for r in range(rows):
+        sl = slice(r * k, (r + 1) * k)
+        infos = [{"TimeLimit.truncated": False} for _ in range(k)]
+        rb.add(
+            data.obs[sl],
+            data.next_obs[sl],
+            data.actions[sl],
+            data.rewards[sl],
+            data.terminated[sl].astype(np.float32),
+            infos,
+        )
+    return rows * k

@@ -1,0 +1,120 @@
+"""Reward shaping for block stacking: a documented, replaceable function of the step info.
+
+The scene measures; the client decides what is good. :func:`shaped_reward` turns one step's
+:class:`~agent.envs.scene_api.StepInfo` into a scalar with the paper's published constants
+(section 3.1.4) as defaults::
+
+    r = p_col                                            if the action collided (or was unreachable)
+    r = r_prox + p_collapse + r_ctrl + p_stuck + r_growth   otherwise
+
+* ``p_col = -0.25`` and nothing else on collision.
+* ``r_prox``: up to 0.15 for a short TCP-to-tower-tip distance, normalised over 0.12-0.8 m.
+* ``p_collapse = -0.05`` when the tower shrank.
+* ``r_ctrl``: up to 0.15, the mean of a distance term (TCP-block, 0.12-0.4 m) and a
+  quaternion-angle term (TCP-block shortest arc, 0.3-0.8 rad), each scaled to [0, 0.15].
+* ``p_stuck = -0.05`` when the block stayed in the gripper.
+* ``r_growth = +0.7`` when the tower grew.
+
+The range is -0.25 (collision) to 1.0 (0.15 + 0.15 + 0.7).
+
+Direction of the shaped terms -- a decision: the paper's printed formulas,
+``0.15 * (clip(d) - d_min) / (d_max - d_min)``, *grow* with the distance, but its text says a
+SHORT distance is rewarded ("dropping new blocks close to the currently existing tower tip",
+"came to rest in a pose that was close to the gripper and of similar orientation") and the
+authors' code agrees with the text. We follow the text and the code: NEARER earns more, i.e.
+``0.15 * (d_max - clip(d)) / (d_max - d_min)``.
+
+To use another shaping, pass any ``Callable[[StepInfo], RewardTerms]`` as the env's
+``reward_fn`` (or a :class:`RewardParams` with other constants).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+
+from agent.envs.scene_api import StepInfo
+
+
+@dataclass(frozen=True)
+class RewardParams:
+    """The constants of the shaping; defaults are the paper's (case study A)."""
+
+    collision: float = -0.25
+    prox_max: float = 0.15
+    prox_d_min: float = 0.12
+    prox_d_max: float = 0.8
+    collapse: float = -0.05
+    ctrl_max: float = 0.15
+    ctrl_d_min: float = 0.12
+    ctrl_d_max: float = 0.4
+    ctrl_q_min: float = 0.3
+    ctrl_q_max: float = 0.8
+    stuck: float = -0.05
+    growth: float = 0.7
+
+
+PAPER = RewardParams()
+
+
+@dataclass(frozen=True)
+class RewardTerms:
+    """The reward of one step and its parts (all zero but ``collision`` after a collision)."""
+
+    total: float
+    collision: float = 0.0
+    proximity: float = 0.0
+    collapse: float = 0.0
+    control: float = 0.0
+    stuck: float = 0.0
+    growth: float = 0.0
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+RewardFn = Callable[[StepInfo], RewardTerms]
+
+
+def nearer_is_better(d: float, d_min: float, d_max: float, scale: float) -> float:
+    """``scale`` at ``d <= d_min``, 0 at ``d >= d_max``, linear in between (the text's direction)."""
+    if d_max <= d_min:
+        raise ValueError(f"expected d_max > d_min, got d_min={d_min}, d_max={d_max}")
+    clipped = min(max(d, d_min), d_max)
+    return scale * (d_max - clipped) / (d_max - d_min)
+
+
+def proximity_reward(tcp_tip_distance: float, p: RewardParams = PAPER) -> float:
+    """Reward for a short distance between the TCP and the tower tip (m)."""
+    return nearer_is_better(tcp_tip_distance, p.prox_d_min, p.prox_d_max, p.prox_max)
+
+
+def control_reward(tcp_block_distance: float, tcp_block_angle: float, p: RewardParams = PAPER) -> float:
+    """Mean of the distance (m) and quaternion-angle (rad) terms between the TCP and the resting block."""
+    d_term = nearer_is_better(tcp_block_distance, p.ctrl_d_min, p.ctrl_d_max, p.ctrl_max)
+    q_term = nearer_is_better(tcp_block_angle, p.ctrl_q_min, p.ctrl_q_max, p.ctrl_max)
+    return 0.5 * (d_term + q_term)
+
+
+def shaped_reward(info: StepInfo, p: RewardParams = PAPER) -> RewardTerms:
+    """The paper's reward of one step (see the module doc for the terms and the direction)."""
+    if info.collided:
+        return RewardTerms(total=p.collision, collision=p.collision)
+    prox = proximity_reward(info.tcp_tip_distance, p)
+    ctrl = control_reward(info.tcp_block_distance, info.tcp_block_angle, p)
+    collapse = p.collapse if info.collapsed else 0.0
+    stuck = p.stuck if info.stuck else 0.0
+    growth = p.growth if info.grew else 0.0
+    total = prox + collapse + ctrl + stuck + growth
+    return RewardTerms(
+        total=total, proximity=prox, collapse=collapse, control=ctrl, stuck=stuck, growth=growth
+    )
+
+
+def make_reward_fn(params: RewardParams = PAPER) -> RewardFn:
+    """A reward function with other constants, e.g. ``make_reward_fn(RewardParams(growth=1.0))``."""
+
+    def fn(info: StepInfo) -> RewardTerms:
+        return shaped_reward(info, params)
+
+    return fn

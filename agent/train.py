@@ -1,0 +1,185 @@
+"""SAC and TD3 training (stable-baselines3) with the paper's appendix settings as defaults.
+
+Both: Adam, learning rate 3e-4 for every network, [256, 256] ReLU, discount 0.99, batch 256.
+SAC: 1 gradient step per action, an update every 200 actions, tau 0.005 (automatic entropy tuning).
+TD3: 0.625 gradient steps per action, i.e. 500 gradient steps every 800 actions; SB3's TD3 defaults
+otherwise (tau 0.005, policy delay 2, target noise 0.2/0.5) and Gaussian exploration noise 0.1.
+
+"Actions between updates" counts actions over all sessions: with ``n_envs`` sessions SB3 steps them
+together, so ``train_freq`` is ``200 // n_envs`` (SAC) / ``800 // n_envs`` (TD3) vector steps.
+
+A run lives in one folder: ``run.json`` (its settings), ``plays.csv`` (one row per play),
+``logs/segment_<k>/`` (SB3 CSV + TensorBoard, one segment per start or resume), ``checkpoint/``
+(``model.zip``, ``replay_buffer.pkl``, ``state.json``; written every K plays and at the end).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from stable_baselines3 import SAC, TD3
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.noise import NormalActionNoise
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+from agent.logs import PlayCallback
+from agent.precollect import Transitions, fill_replay_buffer
+from agent.vec import make_vec_env
+
+logger = logging.getLogger(__name__)
+
+Algo = Literal["sac", "td3"]
+ALGOS: dict[str, type[OffPolicyAlgorithm]] = {"sac": SAC, "td3": TD3}
+
+
+@dataclass
+class TrainConfig:
+    algo: Algo = "sac"
+    run_dir: str = "runs/sac"
+    env_id: str = "deepbuilder/BlockStackingLocal-v0"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    n_envs: int = 1
+    #: total plays (episodes of ``max_drops`` actions) of this run, counting plays before a resume
+    plays: int = 3000
+    drops_per_play: int = 20
+    seed: int = 0
+    session: str = "train"
+    #: a pre-collected buffer (.npz from ``deepbuilder precollect``) loaded before the first update
+    buffer: str | None = None
+    buffer_size: int | None = None
+    learning_starts: int | None = None
+    checkpoint_every: int = 50
+    save_buffer: bool = True
+    # the paper's appendix, case study A
+    learning_rate: float = 3e-4
+    net_arch: list[int] = field(default_factory=lambda: [256, 256])
+    gamma: float = 0.99
+    batch_size: int = 256
+    tau: float = 0.005
+    sac_actions_per_update: int = 200
+    sac_gradient_steps_per_action: float = 1.0
+    td3_actions_per_update: int = 800
+    td3_gradient_steps_per_update: int = 500
+    td3_action_noise: float = 0.1
+    torch_threads: int = 1
+    device: str = "cpu"
+    progress_bar: bool = True
+    log_interval: int = 4
+
+    def save(self, path: Path) -> None:
+        path.write_text(json.dumps(asdict(self), indent=2))
+
+    @classmethod
+    def load(cls, path: Path) -> TrainConfig:
+        return cls(**json.loads(path.read_text()))
+
+
+def _schedule(cfg: TrainConfig) -> tuple[int, int]:
+    """(train_freq in vector steps, gradient steps per update) from the per-action figures."""
+    if cfg.algo == "sac":
+        freq = max(1, cfg.sac_actions_per_update // cfg.n_envs)
+        grad = max(1, round(freq * cfg.n_envs * cfg.sac_gradient_steps_per_action))
+    else:
+        freq = max(1, cfg.td3_actions_per_update // cfg.n_envs)
+        grad = cfg.td3_gradient_steps_per_update
+    return freq, grad
+
+
+def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPolicyAlgorithm:
+    freq, grad = _schedule(cfg)
+    size = cfg.buffer_size or min(1_000_000, max(10_000, pre_transitions + cfg.plays * cfg.drops_per_play + 1000))
+    starts = cfg.learning_starts if cfg.learning_starts is not None else (0 if pre_transitions else 100)
+    common: dict[str, Any] = {
+        "learning_rate": cfg.learning_rate,
+        "buffer_size": size,
+        "learning_starts": starts,
+        "batch_size": cfg.batch_size,
+        "tau": cfg.tau,
+        "gamma": cfg.gamma,
+        "train_freq": (freq, "step"),
+        "gradient_steps": grad,
+        "policy_kwargs": {"net_arch": list(cfg.net_arch), "activation_fn": torch.nn.ReLU},
+        "seed": cfg.seed,
+        "device": cfg.device,
+        "verbose": 0,
+    }
+    if cfg.algo == "sac":
+        return SAC("MlpPolicy", venv, ent_coef="auto", **common)
+    if cfg.algo == "td3":
+        noise = NormalActionNoise(np.zeros(6), cfg.td3_action_noise * np.ones(6))
+        return TD3("MlpPolicy", venv, action_noise=noise, **common)
+    raise ValueError(f"expected algo 'sac' or 'td3', got {cfg.algo!r}")
+
+
+def _next_segment(run_dir: Path) -> Path:
+    logs = run_dir / "logs"
+    k = len(list(logs.glob("segment_*"))) if logs.exists() else 0
+    return logs / f"segment_{k}"
+
+
+def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] | None = None) -> dict[str, Any]:
+    """Train (or resume) the run in ``cfg.run_dir`` until it has ``cfg.plays`` plays; returns a summary.
+
+    ``callbacks`` are extra SB3 callbacks run after the play logger (e.g. an evaluation schedule)."""
+    torch.set_num_threads(cfg.torch_threads)
+    run_dir = Path(cfg.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    ckpt = run_dir / "checkpoint"
+    start_play = 0
+    venv = make_vec_env(cfg.env_id, cfg.n_envs, cfg.env_kwargs, session=cfg.session, seed=cfg.seed)
+    try:
+        if resume:
+            if not (ckpt / "model.zip").exists():
+                raise FileNotFoundError(f"expected a checkpoint in {ckpt}, found none")
+            state = json.loads((ckpt / "state.json").read_text())
+            start_play = int(state["plays"])
+            model = ALGOS[cfg.algo].load(ckpt / "model.zip", env=venv, device=cfg.device)
+            if (ckpt / "replay_buffer.pkl").exists():
+                model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+            logger.info("resuming %s at play %d (%d actions)", run_dir, start_play, model.num_timesteps)
+        else:
+            data = Transitions.load(cfg.buffer) if cfg.buffer else None
+            model = build_model(cfg, venv, pre_transitions=len(data) if data is not None else 0)
+            if data is not None:
+                assert model.replay_buffer is not None
+                added = fill_replay_buffer(model.replay_buffer, data)
+                logger.info("loaded %d pre-collected transitions from %s", added, cfg.buffer)
+        cfg.save(run_dir / "run.json")
+        model.set_logger(configure(str(_next_segment(run_dir)), ["csv", "tensorboard"]))
+        callback = PlayCallback(
+            run_dir,
+            start_play=start_play,
+            checkpoint_every=cfg.checkpoint_every,
+            save_buffer=cfg.save_buffer,
+            stop_at_play=cfg.plays,
+        )
+        callbacks_all = CallbackList([callback, *(callbacks or [])])
+        try:
+            # the callback stops at exactly ``cfg.plays`` plays; a play abandoned after a worker fault is
+            # shorter than ``drops_per_play``, so learn again for what is left until the budget is reached
+            while callback.plays < cfg.plays:
+                remaining = cfg.plays - callback.plays
+                steps = math.ceil(remaining / cfg.n_envs) * cfg.n_envs * cfg.drops_per_play
+                before = model.num_timesteps
+                model.learn(
+                    total_timesteps=steps,
+                    callback=callbacks_all,
+                    log_interval=cfg.log_interval,
+                    reset_num_timesteps=not resume and before == 0,
+                    progress_bar=cfg.progress_bar,
+                )
+                if model.num_timesteps == before:
+                    break
+        finally:
+            callback.close()
+        return {"run_dir": str(run_dir), "plays": callback.plays, "timesteps": int(model.num_timesteps)}
+    finally:
+        venv.close()

@@ -1,0 +1,202 @@
+"""Every registered id: the env checkers, a seeded replay, bad input, and a worker killed mid-episode."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+from typing import Any, cast
+
+import gymnasium as gym
+import httpx
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+from agent.envs import ENV_IDS, ENVS
+from agent.envs.backends import HttpBackend, LocalBackend
+from agent.envs.block_stacking import BlockStackingEnv
+from tests.agent.conftest import TOKEN
+
+#: fixed actions: a few reachable-looking poses and random ones (the same every run)
+ACTIONS = np.random.default_rng(7).uniform(-1, 1, size=(6, 6)).astype(np.float32)
+
+
+def replay(env: gym.Env, seed: int, actions: np.ndarray) -> tuple[list[Any], list[Any], list[dict]]:
+    obs, _ = env.reset(seed=seed)
+    observations, rewards, infos = [obs], [], []
+    for a in actions:
+        obs, r, terminated, _truncated, info = env.step(a)
+        assert not terminated
+        observations.append(obs)
+        rewards.append(r)
+        infos.append(info)
+    return observations, rewards, infos
+
+
+def test_one_list_of_ids() -> None:
+    assert ENV_IDS == ("deepbuilder/BlockStacking-v0", "deepbuilder/BlockStackingLocal-v0")
+    assert all(i in gym.registry for i in ENV_IDS)
+    assert [e.needs_manager for e in ENVS] == [True, False]
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_env_checkers(env_id: str, env_kwargs: Any) -> None:
+    env = gym.make(env_id, **env_kwargs(env_id, f"check-{env_id.split('/')[1]}"))
+    try:
+        gym_check_env(env.unwrapped, skip_render_check=True)
+        sb3_check_env(env.unwrapped, warn=True)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_seeded_replay_is_reproducible(env_id: str, env_kwargs: Any) -> None:
+    env = gym.make(env_id, **env_kwargs(env_id, f"replay-{env_id.split('/')[1]}"))
+    try:
+        obs_a, rew_a, info_a = replay(env, 123, ACTIONS)
+        obs_b, rew_b, info_b = replay(env, 123, ACTIONS)
+        obs_c, _, _ = replay(env, 124, ACTIONS[:1])
+    finally:
+        env.close()
+    for a, b in zip(obs_a, obs_b, strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert rew_a == rew_b
+    assert [i["tower_height"] for i in info_a] == [i["tower_height"] for i in info_b]
+    assert not np.array_equal(obs_a[0], obs_c[0])  # another seed, another noise
+    assert obs_a[0].shape == (144,) and obs_a[0].dtype == np.float32
+
+
+def test_http_and_in_process_agree(env_kwargs: Any) -> None:
+    """The same scene code behind HTTP and in-process: same rewards and (noise-free) observations."""
+    results = []
+    for env_id in ENV_IDS:
+        env = gym.make(env_id, obs_noise_std=0.0, **env_kwargs(env_id, "agree"))
+        try:
+            results.append(replay(env, 5, ACTIONS))
+        finally:
+            env.close()
+    (obs_h, rew_h, _), (obs_l, rew_l, _) = results
+    np.testing.assert_allclose(rew_h, rew_l, atol=1e-9)
+    for a, b in zip(obs_h, obs_l, strict=True):
+        np.testing.assert_allclose(a, b, atol=1e-6)
+
+
+def test_episode_is_twenty_drops_ended_by_truncation() -> None:
+    env = gym.make("deepbuilder/BlockStackingLocal-v0")
+    try:
+        env.reset(seed=0)
+        for i in range(20):
+            _, _, terminated, truncated, info = env.step(env.action_space.sample())
+            assert not terminated
+            assert truncated == (i == 19)
+        assert info["play"]["drops"] == 20
+        assert set(info["reward_terms"]) >= {"total", "collision", "proximity", "control", "growth"}
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_bad_actions(env_id: str, env_kwargs: Any) -> None:
+    env = cast(BlockStackingEnv, gym.make(env_id, **env_kwargs(env_id, f"bad-{env_id.split('/')[1]}")).unwrapped)
+    try:
+        env.reset(seed=1)
+        with pytest.raises(ValueError, match="6 joint values"):
+            env.step(np.zeros(5, dtype=np.float32))
+        with pytest.raises(ValueError, match="finite"):
+            env.step(np.array([0, 0, np.nan, 0, 0, 0], dtype=np.float32))
+        _, _, _, _, info = env.step(np.array([3.0, 0, 0, 0, 0, 0], dtype=np.float32))
+        assert info["clipped"] is True
+        _, _, _, _, info = env.step(np.zeros(6, dtype=np.float32))
+        assert info["clipped"] is False
+    finally:
+        env.close()
+
+
+def test_scene_refuses_bad_action_through_http_with_422(manager_url: str) -> None:
+    """Below the env's own check: the scene answers a NaN action with 422, and the worker survives."""
+    from agent.envs import scene_api
+
+    client = httpx.Client(base_url=manager_url, headers={"Authorization": f"Bearer {TOKEN}"}, timeout=60)
+    inst = client.post("/instances", json={"session": "raw-422", "scene": scene_api.SCENE, "config": {}}).json()
+    for action in ([0.0] * 5, [0.0, 0.0, float("nan"), 0.0, 0.0, 0.0]):
+        body = {"command": scene_api.STEP_COMMAND, "args": {scene_api.ACTION_ARG: action}}
+        resp = client.post(f"/instances/{inst['id']}/call", content=_json_with_nan(body),
+                           headers={"Content-Type": "application/json"})
+        assert resp.status_code == 422, resp.text
+    ok = client.post(f"/instances/{inst['id']}/call",
+                     json={"command": scene_api.STEP_COMMAND, "args": {scene_api.ACTION_ARG: [0.0] * 6}})
+    assert ok.status_code == 200
+    assert ok.json()["generation"] == inst["generation"]
+    client.delete(f"/instances/{inst['id']}")
+
+
+def _json_with_nan(body: dict) -> bytes:
+    import json
+
+    return json.dumps(body, allow_nan=True).encode()
+
+
+def test_worker_killed_mid_episode_truncates_and_next_reset_works(manager_url: str) -> None:
+    env = cast(
+        BlockStackingEnv,
+        gym.make("deepbuilder/BlockStacking-v0", manager_url=manager_url, token=TOKEN, session="killed").unwrapped,
+    )
+    client = httpx.Client(base_url=manager_url, timeout=30)
+    try:
+        env.reset(seed=3)
+        env.step(ACTIONS[0])
+        backend = cast(HttpBackend, env.backend)
+        inst_id = backend.instance_id
+        before = client.get(f"/instances/{inst_id}").json()
+        os.kill(before["pid"], signal.SIGKILL)
+        # the watchdog restarts the worker with generation + 1; our episode's world is gone
+        deadline = time.monotonic() + 20
+        while client.get(f"/instances/{inst_id}").json()["generation"] == before["generation"]:
+            assert time.monotonic() < deadline, "the manager did not restart the killed worker"
+            time.sleep(0.05)
+        _, reward, terminated, truncated, info = env.step(ACTIONS[1])
+        assert truncated and not terminated
+        assert info["instance_restarted"] is True
+        assert reward == 0.0
+        assert info["play"]["abandoned"] is True
+        _obs, _ = env.reset(seed=3)
+        assert backend.generation is not None and backend.generation > before["generation"]
+        _, _, _, truncated, info = env.step(ACTIONS[0])
+        assert not truncated and info["instance_restarted"] is False
+    finally:
+        env.close()
+        client.close()
+
+
+@pytest.mark.parametrize("env_id", ENV_IDS)
+def test_screenshots_per_action_when_switched_on(env_id: str, env_kwargs: Any, tmp_path: Any) -> None:
+    import zipfile
+
+    from agent.envs import scene_api
+
+    kwargs = env_kwargs(env_id, f"shots-{env_id.split('/')[1]}")
+    env = cast(BlockStackingEnv, gym.make(env_id, config={scene_api.SCREENSHOT_CONFIG_KEY: True}, **kwargs).unwrapped)
+    try:
+        env.reset(seed=2)
+        for a in ACTIONS[:2]:
+            env.step(a)
+        path = env.save_images(tmp_path / "shots.zip")
+    finally:
+        env.close()
+    assert path is not None
+    with zipfile.ZipFile(path) as zf:
+        pngs = [n for n in zf.namelist() if n.endswith(".png")]
+        assert len(pngs) >= 2
+        assert zf.read(pngs[0])[:4] == b"\x89PNG"
+
+
+def test_screenshots_are_off_by_default() -> None:
+    env = cast(BlockStackingEnv, gym.make("deepbuilder/BlockStackingLocal-v0").unwrapped)
+    try:
+        env.reset(seed=2)
+        env.step(ACTIONS[0])
+        assert env.save_images(cast(LocalBackend, env.backend).session_dir / "none.zip") is None
+    finally:
+        env.close()
