@@ -27,6 +27,7 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
 import orjson
 
 HEADER = struct.Struct("!I")
@@ -53,9 +54,18 @@ class WorkerError(Exception):
         self.traceback = traceback
 
 
+def _fallback(obj: Any) -> Any:
+    """What orjson's numpy support refuses: non-contiguous arrays (views, transposes) and numpy scalars."""
+    if isinstance(obj, np.ndarray):
+        return np.ascontiguousarray(obj)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    raise TypeError(f"expected JSON-able data or numpy arrays, got {type(obj).__name__}")
+
+
 def encode(obj: Any) -> bytes:
-    """One frame: header plus orjson body (numpy arrays allowed)."""
-    body = orjson.dumps(obj, option=_OPTS)
+    """One frame: header plus orjson body (numpy arrays allowed, contiguous or not)."""
+    body = orjson.dumps(obj, default=_fallback, option=_OPTS)
     if len(body) > MAX_FRAME:
         raise ProtocolError(f"expected a frame of at most {MAX_FRAME} bytes, got {len(body)}")
     return HEADER.pack(len(body)) + body

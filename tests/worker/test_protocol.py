@@ -7,6 +7,7 @@ import socket
 import struct
 
 import numpy as np
+import orjson
 import pytest
 
 from services.protocol import HEADER, MAX_FRAME, AsyncWorkerConnection, BlockingChannel, ProtocolError, encode
@@ -63,3 +64,11 @@ async def test_async_connection_matches_replies_and_passes_heartbeats() -> None:
     with pytest.raises(Exception, match="closed"):
         await conn.call("x", {}, 1)
     await conn.close()
+
+
+def test_encode_accepts_non_contiguous_arrays_and_numpy_scalars() -> None:
+    grid = np.arange(12.0).reshape(3, 4)
+    frame = encode({"t": grid.T, "col": grid[:, 1], "s": np.float32(1.5), "i": np.int64(7)})
+    body = orjson.loads(frame[HEADER.size:])
+    assert body["t"] == grid.T.tolist() and body["col"] == [1.0, 5.0, 9.0]
+    assert body["s"] == 1.5 and body["i"] == 7
