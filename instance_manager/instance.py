@@ -171,12 +171,12 @@ class Instance:
         self.started_at = None
         s = self.settings
         if self.failures >= s.max_failures:
+            await self._kill(graceful=False)  # first, so that no one sees FATAL with a live pid
             self._set(State.FATAL)
-            await self._kill(graceful=False)
             self.event("fatal", f"{reason}; {self.failures} failures in a row (limit {s.max_failures})")
             return
-        self._set(State.BACKOFF)
         await self._kill(graceful=False)
+        self._set(State.BACKOFF)
         delay = min(s.backoff_max_s, s.backoff_initial_s * 2 ** (self.failures - 1))
         self.event("backoff", f"{reason}; retry {self.failures}/{s.max_failures - 1} in {delay:.2f} s")
         self._retry = asyncio.get_running_loop().create_task(self._retry_after(delay))

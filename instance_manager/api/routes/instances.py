@@ -119,7 +119,8 @@ async def call_instance(instance_id: str, request: Request) -> OrjsonResponse:
         raise NotFound(f"expected a command of scene {inst.scene_name!r} in {sorted(inst.scene_cls.commands)}, "
                        f"got {req.command!r}", code="unknown_command")
     try:
-        spec[1].model_validate(req.args)
+        # strict JSON-mode validation: what the args' JSON Schema says, no lax coercion (false is no seed)
+        spec[1].model_validate_json(orjson.dumps(req.args), strict=True)
     except ValidationError as exc:
         raise InvalidInput(f"args of {req.command!r}: {_validation_text(exc)}", code="invalid_args") from None
     timeout = min(req.timeout_s or settings.call_timeout_s, settings.max_call_timeout_s)
