@@ -2,7 +2,7 @@
 
 FastAPI's router matches a request against every route and solves the (empty) dependencies of the
 route; for the call route that is about half of the manager's own time per call (0.07-0.1 ms of
-~0.17 ms, measured by driving the ASGI app directly; see bench/results/manager.md). This pure-ASGI
+~0.17 ms, measured by driving the ASGI app directly; see bench/RESULTS.md). This pure-ASGI
 middleware sits inside the kit's middleware (request id, metrics, body limit stay as they are) and
 hands a matching request straight to the same route function, answering domain errors the way the
 kit's handler does. Anything else goes on to FastAPI untouched; the route stays in the OpenAPI spec.

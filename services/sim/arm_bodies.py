@@ -2,7 +2,7 @@
 
 In a physics world the arm is kinematic: it holds a pose while blocks fall. A pybullet multibody with
 massless links costs 40-200 us per step even with nothing near it (measured here, see
-``bench/results/stacking.md``); static bodies cost next to nothing, are exactly as immovable, and collide
+``bench/RESULTS.md``); static bodies cost next to nothing, are exactly as immovable, and collide
 with blocks the same way. The shapes are those of :mod:`services.sim.ur10`'s URDF, placed with
 :func:`services.sim.ur10.link_frames`.
 """
