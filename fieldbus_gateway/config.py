@@ -6,7 +6,7 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import yaml
-from pydantic import AliasChoices, BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from fieldbus_gateway.errors import ConfigError
 from services.config import ServiceSettings
@@ -15,22 +15,19 @@ DEFAULT_CONFIG = Path(__file__).parent / "configs" / "sim_extruder.yaml"
 
 
 class Settings(ServiceSettings):
-    """``DEEPBUILDER_GATEWAY_*`` variables; the token is the kit's ``DEEPBUILDER_TOKEN``."""
+    """``DEEPBUILDER_GATEWAY_*`` variables only (never bare names: honcho sets ``PORT`` for every process);
+    the token is the kit's ``DEEPBUILDER_TOKEN``."""
 
-    port: int = Field(default=8528, validation_alias=AliasChoices("DEEPBUILDER_GATEWAY_PORT", "port"))
+    port: int = Field(default=8528, validation_alias="DEEPBUILDER_GATEWAY_PORT")
     #: The YAML file that chooses the drivers and declares the variables.
-    config_path: Path = Field(default=DEFAULT_CONFIG, validation_alias=AliasChoices("DEEPBUILDER_GATEWAY_CONFIG",
-                                                                            "config_path"))
+    config_path: Path = Field(default=DEFAULT_CONFIG, validation_alias="DEEPBUILDER_GATEWAY_CONFIG")
     #: Overrides every ``sim`` driver's time scale (tests run the physics faster than real time).
-    time_scale: float | None = Field(default=None, gt=0, validation_alias=AliasChoices("DEEPBUILDER_GATEWAY_TIME_SCALE",
-                                                                               "time_scale"))
+    time_scale: float | None = Field(default=None, gt=0, validation_alias="DEEPBUILDER_GATEWAY_TIME_SCALE")
     #: The legacy ``/twincat`` route writes without a token only when this is explicitly true.
     legacy_writes_without_token: bool = Field(
-        default=False, validation_alias=AliasChoices("DEEPBUILDER_GATEWAY_LEGACY_WRITES_WITHOUT_TOKEN",
-                                             "legacy_writes_without_token"))
+        default=False, validation_alias="DEEPBUILDER_GATEWAY_LEGACY_WRITES_WITHOUT_TOKEN")
     #: Entries kept in the traffic log (GET /traffic).
-    traffic_size: int = Field(default=1000, ge=10, validation_alias=AliasChoices("DEEPBUILDER_GATEWAY_TRAFFIC_SIZE",
-                                                                          "traffic_size"))
+    traffic_size: int = Field(default=1000, ge=10, validation_alias="DEEPBUILDER_GATEWAY_TRAFFIC_SIZE")
 
 
 class _Driver(BaseModel):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from pydantic import AliasChoices, Field
+from pydantic import Field
 
 from geometry_service.lib.tolerances import DEFAULT_SEGMENT_SIZE, MeshLimits, PrintParams
 from services.config import ServiceSettings
@@ -12,8 +12,9 @@ from services.config import ServiceSettings
 _DEFAULTS = PrintParams()
 
 
-def _alias(name: str) -> AliasChoices:
-    return AliasChoices(f"DEEPBUILDER_GEOMETRY_{name.upper()}", name)
+def _alias(name: str) -> str:
+    # only the prefixed name: Procfile runners such as honcho set a bare ``PORT`` for every process
+    return f"DEEPBUILDER_GEOMETRY_{name.upper()}"
 
 
 class Settings(ServiceSettings):

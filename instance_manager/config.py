@@ -7,14 +7,16 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from pydantic import AliasChoices, Field
+from pydantic import Field
 
 from services.config import ServiceSettings
 
 
 def _f(default: Any, name: str, **kw: Any) -> Any:
-    """A field read from ``DEEPBUILDER_MANAGER_<NAME>`` (or its plain name when built in code)."""
-    return Field(default, validation_alias=AliasChoices(f"DEEPBUILDER_MANAGER_{name.upper()}", name), **kw)
+    """A field read from ``DEEPBUILDER_MANAGER_<NAME>`` only (code may still pass it by its field name).
+
+    Never from the bare name too: Procfile runners such as honcho set ``PORT`` for every process."""
+    return Field(default, validation_alias=f"DEEPBUILDER_MANAGER_{name.upper()}", **kw)
 
 
 def _default_data_dir() -> Path:

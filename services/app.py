@@ -62,7 +62,10 @@ def _describe_validation(exc: RequestValidationError) -> str:
         got_text = repr(got)
         if len(got_text) > 80:
             got_text = got_text[:77] + "..."
-        parts.append(f"{loc}: {err.get('msg')} (got {got_text})")
+        hint = ""
+        if isinstance(got, bytes | str) and err.get("type") in ("model_attributes_type", "dict_type"):
+            hint = "; send the body as JSON with 'Content-Type: application/json'"
+        parts.append(f"{loc}: {err.get('msg')} (got {got_text}{hint})")
     return "; ".join(parts) or "invalid request"
 
 

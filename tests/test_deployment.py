@@ -69,3 +69,12 @@ def test_dockerfile_builds_what_setup_builds() -> None:
     assert "torch==2.13.0" in text and "libompl-dev" in text and "native/bitrrt/build.sh" in text
     for package in EXPECTED_PORTS:
         assert f"COPY {package}" in text
+
+
+@pytest.mark.parametrize("package", sorted(EXPECTED_PORTS))
+def test_bare_port_variable_is_ignored(package: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    """honcho (make up) sets PORT=5000, 5100, ... for each process: only DEEPBUILDER_* variables count."""
+    monkeypatch.setenv("PORT", "5000")
+    monkeypatch.setenv("HOST", "0.0.0.0")
+    s = settings_class(package)()
+    assert s.port == EXPECTED_PORTS[package] and s.host == "127.0.0.1"

@@ -96,6 +96,9 @@ def test_validation_error_says_expected_and_got(base: str) -> None:
     assert "body.n" in body["detail"] and "'many'" in body["detail"]
     r = httpx.post(f"{base}/echo", content=b"{not json", headers={"content-type": "application/json"})
     assert r.status_code == 422
+    # curl -d sends a form content type: the message says how to send JSON
+    r = httpx.post(f"{base}/echo", content=b'{"n": 1}', headers={"content-type": "application/x-www-form-urlencoded"})
+    assert r.status_code == 422 and "Content-Type: application/json" in r.json()["detail"]
 
 
 def test_body_limit(base: str) -> None:
