@@ -13,7 +13,7 @@ help:
 	@echo "make test     set up (if needed) and run the test suite"
 	@echo "make lint     ruff and mypy over the code"
 	@echo "make openapi  write openapi/<service>.json from the apps"
-	@echo "make bench    run the benchmark scripts under bench/"
+	@echo "make bench    run the quick benchmark scripts under bench/ (figures: bench/RESULTS.md)"
 	@echo "make setup    create .venv (torch==2.13.0 first), install pinned deps, build the BiTRRT extension"
 
 setup: $(STAMP)
@@ -41,8 +41,12 @@ openapi: setup
 openapi-check: setup
 	$(PY) openapi/generate.py --check
 
+# the quick benchmarks (minutes); the learning and pre-collection runs take longer: see bench/RESULTS.md
+QUICK_BENCH := protocol_transport manager_overhead manager_startup manager_throughput stacking_act stacking_http \
+               geometry_print geometry_sdf gateway_latency
+
 bench: setup
-	@for f in bench/*.py; do echo "== $$f"; $(PY) $$f || exit 1; done
+	@for b in $(QUICK_BENCH); do echo "== bench/$$b.py"; $(PY) bench/$$b.py || exit 1; done
 
 clean:
 	rm -rf $(VENV) build *.egg-info .mypy_cache .ruff_cache .pytest_cache
