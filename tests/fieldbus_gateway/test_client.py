@@ -2,44 +2,22 @@
 
 from __future__ import annotations
 
-import os
-import socket
-import subprocess
-import sys
 import time
 from collections.abc import Iterator
 
-import httpx
 import pytest
 
 from fieldbus_gateway.client import GatewayClient, GatewayError
+from tests.support.server import service_process
 
 TOKEN = "client-token"
 
 
 @pytest.fixture
 def gateway_url() -> Iterator[str]:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    env = {**os.environ, "DEEPBUILDER_GATEWAY_PORT": str(port), "DEEPBUILDER_TOKEN": TOKEN,
-           "DEEPBUILDER_GATEWAY_TIME_SCALE": "40", "DEEPBUILDER_LOG_LEVEL": "WARNING"}
-    proc = subprocess.Popen([sys.executable, "-m", "fieldbus_gateway"], env=env)
-    url = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 20
-        while True:
-            try:
-                if httpx.get(url + "/healthz", timeout=1).status_code == 200:
-                    break
-            except httpx.HTTPError:
-                pass
-            assert proc.poll() is None and time.monotonic() < deadline, "gateway did not start"
-            time.sleep(0.1)
+    env = {"DEEPBUILDER_TOKEN": TOKEN, "DEEPBUILDER_GATEWAY_TIME_SCALE": "40"}
+    with service_process("fieldbus_gateway", "DEEPBUILDER_GATEWAY_PORT", env) as url:
         yield url
-    finally:
-        proc.terminate()
-        proc.wait(10)
 
 
 def test_client_drives_the_extruder(gateway_url: str) -> None:

@@ -2,18 +2,13 @@
 
 from __future__ import annotations
 
-import os
-import signal
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import httpx
 import pytest
 
 from geometry_service.config import Settings
-from tests.support.server import free_port
+from tests.support.server import service_process
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -28,21 +23,6 @@ def test_settings_defaults_and_port_alias(monkeypatch: pytest.MonkeyPatch) -> No
 
 
 def test_module_entry_point_serves() -> None:
-    port = free_port()
-    env = {**os.environ, "DEEPBUILDER_GEOMETRY_PORT": str(port), "DEEPBUILDER_LOG_LEVEL": "WARNING"}
-    proc = subprocess.Popen([sys.executable, "-m", "geometry_service"], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    try:
-        deadline = time.monotonic() + 30
-        while True:
-            try:
-                r = httpx.get(f"http://127.0.0.1:{port}/healthz", timeout=1)
-                break
-            except httpx.TransportError:
-                assert proc.poll() is None, proc.stdout.read().decode() if proc.stdout else "exited"
-                assert time.monotonic() < deadline, "the service did not come up in 30 s"
-                time.sleep(0.1)
+    with service_process("geometry_service", "DEEPBUILDER_GEOMETRY_PORT") as url:
+        r = httpx.get(f"{url}/healthz", timeout=5)
         assert r.status_code == 200 and r.json()["service"] == "geometry-service"
-    finally:
-        proc.send_signal(signal.SIGTERM)
-        proc.wait(timeout=20)

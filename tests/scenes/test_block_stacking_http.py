@@ -5,61 +5,25 @@ from __future__ import annotations
 
 import io
 import math
-import os
-import signal
-import subprocess
-import sys
-import time
 import zipfile
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
 
-from services.process import set_parent_death_signal
 from tests.scenes.test_block_stacking import action_at
-from tests.support.server import free_port
+from tests.support.server import service_process
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-def _die_with_parent() -> None:
-    """In the child before exec: SIGTERM when this process dies, so that a killed run leaves no manager
-    (the manager then ends its workers)."""
-    set_parent_death_signal(signal.SIGTERM)
 
 
 @pytest.fixture(scope="module")
 def manager(tmp_path_factory: pytest.TempPathFactory) -> Iterator[httpx.Client]:
     data = tmp_path_factory.mktemp("manager")
-    port = free_port()
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "DEEPBUILDER_TOKEN": "t",
-           "DEEPBUILDER_MANAGER_PORT": str(port), "DEEPBUILDER_MANAGER_DATA_DIR": str(data)}
-    with open(data / "manager.log", "ab") as log:
-        proc = subprocess.Popen([sys.executable, "-m", "instance_manager"], cwd=ROOT, env=env, stdout=log,
-                                stderr=log, start_new_session=True, preexec_fn=_die_with_parent)
-    client = httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=60)
-    try:
-        deadline = time.monotonic() + 30
-        while True:
-            try:
-                if client.get("/healthz").status_code == 200:
-                    break
-            except httpx.TransportError:
-                pass
-            assert proc.poll() is None and time.monotonic() < deadline, (data / "manager.log").read_text()
-            time.sleep(0.1)
+    env = {"DEEPBUILDER_TOKEN": "t", "DEEPBUILDER_MANAGER_DATA_DIR": str(data)}
+    with service_process("instance_manager", "DEEPBUILDER_MANAGER_PORT", env, log_path=data / "manager.log") as url, \
+            httpx.Client(base_url=url, timeout=60) as client:
         yield client
-    finally:
-        client.close()
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(15)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(5)
 
 
 def _instance(client: httpx.Client, session: str) -> str:
