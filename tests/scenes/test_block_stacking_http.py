@@ -16,7 +16,6 @@ from tests.scenes.test_block_stacking import action_at
 from tests.support.server import service_process
 
 
-
 @pytest.fixture(scope="module")
 def manager(tmp_path_factory: pytest.TempPathFactory) -> Iterator[httpx.Client]:
     data = tmp_path_factory.mktemp("manager")
