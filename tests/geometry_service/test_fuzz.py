@@ -14,27 +14,17 @@ from collections.abc import Iterator
 import httpx
 import pytest
 import schemathesis
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from schemathesis import GenerationMode
-from schemathesis.specs.openapi.checks import (
-    content_type_conformance,
-    negative_data_rejection,
-    response_schema_conformance,
-    status_code_conformance,
-)
 
 from geometry_service.config import Settings
 from geometry_service.main import create_app
+from tests.support.fuzz import cases, check_reply, deterministic, operations
 from tests.support.server import running_server
 
 SETTINGS = Settings(max_vertices=5000, max_faces=10000)
 SPEC = create_app(SETTINGS).openapi()
-OPERATIONS = [result.ok() for result in schemathesis.openapi.from_dict(SPEC).get_all_operations()]
-#: (operation, mode) pairs; negative input needs something to negate (a body or parameters)
-CASES = [(op, mode) for op in OPERATIONS for mode in GenerationMode
-         if mode is GenerationMode.POSITIVE or any(True for _ in op.iter_parameters()) or len(op.body.items) > 0]
-IDS = [f"{op.method.upper()} {op.path} {mode.value}" for op, mode in CASES]
-CHECKS = [status_code_conformance, content_type_conformance, response_schema_conformance, negative_data_rejection]
+CASES, IDS = cases(operations(SPEC))
 EXAMPLES_PER_ROUTE = 30
 
 
@@ -48,12 +38,9 @@ def base_url() -> Iterator[str]:
 def test_route_never_5xx_and_answers_as_documented(operation: schemathesis.APIOperation, mode: GenerationMode,
                                                    base_url: str) -> None:
     @given(case=operation.as_strategy(generation_mode=mode))
-    @settings(max_examples=EXAMPLES_PER_ROUTE, derandomize=True, database=None, deadline=None,
-              suppress_health_check=list(HealthCheck))
+    @deterministic(EXAMPLES_PER_ROUTE)
     def fuzz(case: schemathesis.Case) -> None:
-        response = case.call(base_url=base_url, timeout=30)
-        assert response.status_code < 500, f"{case.method} {case.path} -> {response.status_code}: {response.text[:300]}"
-        case.validate_response(response, checks=CHECKS)
+        check_reply(case, case.call(base_url=base_url, timeout=30))
 
     fuzz()
 

@@ -18,15 +18,9 @@ from typing import Any
 import httpx
 import pytest
 import schemathesis
-from hypothesis import HealthCheck, given, settings
+from hypothesis import given
 from hypothesis import strategies as st
 from schemathesis import GenerationMode
-from schemathesis.specs.openapi.checks import (
-    content_type_conformance,
-    negative_data_rejection,
-    response_schema_conformance,
-    status_code_conformance,
-)
 
 from instance_manager.config import Settings
 from instance_manager.main import create_app
@@ -34,9 +28,9 @@ from services.worker.scenes.base import Scene
 from services.worker.scenes.block_drop import BlockDropScene
 from services.worker.scenes.block_stacking import BlockStackingScene
 from tests.instance_manager.conftest import AUTH, Manager
+from tests.support.fuzz import CHECKS, cases, check_reply, deterministic, operations
 
 SPEC = create_app(Settings()).openapi()
-CHECKS = [status_code_conformance, content_type_conformance, response_schema_conformance, negative_data_rejection]
 EXAMPLES_PER_ROUTE = 40
 CALL_EXAMPLES = 150
 CALL_PATH = "/instances/{instance_id}/call"
@@ -61,19 +55,10 @@ def _call_spec(scene: type[Scene]) -> dict[str, Any]:
     return spec
 
 
-def _operations(spec: dict[str, Any]) -> list[schemathesis.APIOperation]:
-    return [result.ok() for result in schemathesis.openapi.from_dict(spec).get_all_operations()]
-
-
-OPERATIONS = _operations(SPEC)
-#: (operation, mode) pairs; negative input needs something to negate (a body, a query or header parameter: a
-#: path's instance id is any string)
-CASES = [(op, mode) for op in OPERATIONS for mode in GenerationMode
-         if mode is GenerationMode.POSITIVE or len(op.body.items) > 0
-         or any(p.location.value != "path" for p in op.iter_parameters())]
-IDS = [f"{op.method.upper()} {op.path} {mode.value}" for op, mode in CASES]
+#: a path's instance id is any string: only a body, query or header parameter can be negated
+CASES, IDS = cases(operations(SPEC), negate_path=False)
 SCENES: dict[str, type[Scene]] = {"block_drop": BlockDropScene, "block_stacking": BlockStackingScene}
-CALL_OPS = {name: _operations(_call_spec(cls))[0] for name, cls in SCENES.items()}
+CALL_OPS = {name: operations(_call_spec(cls))[0] for name, cls in SCENES.items()}
 #: block_stacking with a short planning budget (an unreachable goal costs the budget, not 3 s)
 STACKING_CONFIG = {"plan_timeout_s": 0.3, "plan_max_iterations": 300, "max_sim_time_s": 2.0}
 
@@ -108,15 +93,11 @@ def _still_the_same_worker(manager: Manager, info: dict[str, Any]) -> None:
 def test_route_never_5xx_and_answers_as_documented(operation: schemathesis.APIOperation, mode: GenerationMode,
                                                    manager: Manager, target: dict[str, Any]) -> None:
     @given(case=operation.as_strategy(generation_mode=mode), real_id=st.booleans())
-    @settings(max_examples=EXAMPLES_PER_ROUTE, derandomize=True, database=None, deadline=None,
-              suppress_health_check=list(HealthCheck))
+    @deterministic(EXAMPLES_PER_ROUTE)
     def fuzz(case: schemathesis.Case, real_id: bool) -> None:
         if real_id and case.path_parameters and "instance_id" in case.path_parameters:
             case.path_parameters["instance_id"] = target["id"]
-        response = case.call(base_url=manager.url, timeout=30)
-        assert response.status_code < 500, f"{case.method} {case.formatted_path} -> {response.status_code}: " \
-                                            f"{response.text[:300]}"
-        case.validate_response(response, checks=CHECKS)
+        check_reply(case, case.call(base_url=manager.url, timeout=30))
 
     fuzz()
     _still_the_same_worker(manager, target)
@@ -129,14 +110,11 @@ def test_scene_commands_with_fuzzed_args_never_5xx(scene: str, mode: GenerationM
     info = target if scene == "block_drop" else stacking
 
     @given(case=CALL_OPS[scene].as_strategy(generation_mode=mode))
-    @settings(max_examples=CALL_EXAMPLES, derandomize=True, database=None, deadline=None,
-              suppress_health_check=list(HealthCheck))
+    @deterministic(CALL_EXAMPLES)
     def fuzz(case: schemathesis.Case) -> None:
         case.path_parameters = {"instance_id": info["id"]}
-        response = case.call(base_url=manager.url, timeout=60)
-        assert response.status_code < 500, f"{case.body!r:.300} -> {response.status_code}: {response.text[:300]}"
         checks = CHECKS if mode is GenerationMode.NEGATIVE else CHECKS[:3]  # valid args may still be refused
-        case.validate_response(response, checks=checks)
+        check_reply(case, case.call(base_url=manager.url, timeout=60), checks=checks)
 
     fuzz()
     _still_the_same_worker(manager, info)
