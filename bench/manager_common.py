@@ -10,6 +10,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +75,18 @@ class BenchManager:
         except subprocess.TimeoutExpired:
             self.proc.kill()
         self.tmp.cleanup()
+
+
+def timed(fn: Callable[[], object], n: int) -> list[float]:
+    """``n`` timings of ``fn`` in seconds, after a warm-up of up to 200 calls."""
+    for _ in range(min(200, n)):
+        fn()
+    out = []
+    for _ in range(n):
+        t = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t)
+    return out
 
 
 def pct(samples: list[float], q: float) -> float:

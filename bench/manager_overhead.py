@@ -22,21 +22,10 @@ import orjson
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from manager_common import BenchManager, pct
+from manager_common import BenchManager, pct, timed
 
 from services.worker.scenes.base import NoArgs
 from services.worker.scenes.block_drop import BlockDropConfig, BlockDropScene
-
-
-def timed(fn: Callable[[], object], n: int) -> list[float]:
-    for _ in range(min(200, n)):
-        fn()
-    out = []
-    for _ in range(n):
-        t = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t)
-    return out
 
 
 def show(name: str, s: list[float]) -> float:

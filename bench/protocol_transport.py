@@ -20,13 +20,14 @@ import statistics
 import sys
 import tempfile
 import time
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import orjson
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from manager_common import timed
 
 from services.process import spawn_worker
 from services.protocol import AsyncWorkerConnection, BlockingChannel
@@ -39,17 +40,6 @@ def stats(name: str, samples: list[float]) -> dict[str, float]:
     row = {"p50_ms": s[len(s) // 2] * 1e3, "p90_ms": s[int(len(s) * 0.9)] * 1e3, "mean_ms": statistics.fmean(s) * 1e3}
     print(f"{name:48s} p50 {row['p50_ms']:.4f} ms  p90 {row['p90_ms']:.4f} ms  mean {row['mean_ms']:.4f} ms")
     return row
-
-
-def timed(fn: Callable[[], object], n: int) -> list[float]:
-    for _ in range(min(200, n)):
-        fn()
-    out = []
-    for _ in range(n):
-        t = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t)
-    return out
 
 
 # ---------------------------------------------------------------- raw socket pair, blocking both sides
