@@ -21,7 +21,7 @@ import logging
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from services.logging import configure_logging
 
@@ -64,24 +64,38 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from agent.train import TrainConfig, train
+    from agent import learners
+    from agent.learners import Backend
+    from agent.train import Algo, TrainConfig, train
 
     run_dir = Path(args.run_dir)
     if args.resume:
         cfg = TrainConfig.load(run_dir / "run.json")
+        for name in ("backend", "algo"):
+            given = getattr(args, name)
+            if given is not None and given != getattr(cfg, name):
+                raise SystemExit(
+                    f"expected --{name} {getattr(cfg, name)} (or none) to resume {run_dir}, got --{name} {given}"
+                )
         if args.plays is not None:
             cfg.plays = args.plays
         cfg.progress_bar = not args.no_progress
     else:
+        algo, backend = args.algo or "sac", args.backend or "sb3"
+        try:
+            learners.check(backend, algo)
+        except ValueError as exc:
+            raise SystemExit(f"deepbuilder train: {exc}") from None
         cfg = TrainConfig(
-            algo=args.algo,
+            algo=cast(Algo, algo),
+            backend=cast(Backend, backend),
             run_dir=str(run_dir),
             env_id=args.env,
             env_kwargs=env_kwargs(args),
             n_envs=args.n_envs,
             plays=args.plays if args.plays is not None else 3000,
             seed=args.seed,
-            session=args.session or f"{args.algo}-{run_dir.name}",
+            session=args.session or f"{algo}-{run_dir.name}",
             buffer=args.buffer,
             buffer_size=args.buffer_size,
             learning_starts=args.learning_starts,
@@ -151,8 +165,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--log-level", default="INFO")
     sub = parser.add_subparsers(dest="cmd", required=True)
 
-    t = sub.add_parser("train", help="train SAC or TD3 (paper defaults)")
-    t.add_argument("--algo", choices=("sac", "td3"), default="sac")
+    from agent.learners import ALGOS_OF, ALL_ALGOS, BACKENDS
+
+    t = sub.add_parser("train", help="train SAC or TD3 (paper defaults), or TQC / CrossQ with --backend sbx")
+    offered = "; ".join(f"{b}: {', '.join(a)}" for b, a in ALGOS_OF.items())
+    t.add_argument("--algo", choices=ALL_ALGOS, default=None, help=f"default sac ({offered})")
+    t.add_argument(
+        "--backend", choices=BACKENDS, default=None,
+        help="learner: sb3 (stable-baselines3, PyTorch; default) or sbx (sbx-rl, JAX: faster updates)",
+    )
     t.add_argument("--run-dir", default="runs/sac")
     t.add_argument("--plays", type=int, default=None, help="total plays of the run (default 3000)")
     t.add_argument("--n-envs", type=int, default=1, help="parallel sessions")

@@ -12,21 +12,31 @@ import numpy as np
 import torch
 
 from agent.envs import scene_api
-from agent.train import ALGOS
 
 logger = logging.getLogger(__name__)
 
 
-def load_policy(model_path: str | Path, algo: str | None = None, device: str = "cpu") -> Any:
-    """A saved SAC/TD3 model; ``algo`` is read from the run's ``run.json`` when not given."""
+def load_policy(
+    model_path: str | Path, algo: str | None = None, device: str = "cpu", backend: str | None = None
+) -> Any:
+    """A saved model of any backend; ``algo`` and ``backend`` are read from the run's ``run.json`` when not given.
+
+    ``model_path`` is a run folder or a ``model.zip`` (a run's ``checkpoint/model.zip`` finds its ``run.json``
+    two folders up). A run.json without ``backend`` is an sb3 run; so is a bare model.zip without ``backend``."""
+    from agent import learners
+
     path = Path(model_path)
+    run_dir = path if path.is_dir() else path.parent.parent
     if path.is_dir():  # a run folder
-        if algo is None and (path / "run.json").exists():
-            algo = json.loads((path / "run.json").read_text())["algo"]
         path = path / "checkpoint" / "model.zip"
+    run_json = run_dir / "run.json"
+    if run_json.exists() and (algo is None or backend is None):
+        run = json.loads(run_json.read_text())
+        algo = algo or run["algo"]
+        backend = backend or run.get("backend", "sb3")
     if algo is None:
         raise ValueError(f"expected --algo sac|td3 for {path} (no run.json next to it)")
-    return ALGOS[algo].load(path, device=device)
+    return learners.algo_class(backend or "sb3", algo).load(path, device=device)
 
 
 def evaluate(

@@ -25,6 +25,8 @@ PLAY_COLUMNS = (
     "return",
     "max_tower_height",
     "final_tower_height",
+    "max_stack_blocks",
+    "final_stack_blocks",
     "collisions",
     "growths",
     "drops",
@@ -71,6 +73,8 @@ class PlayRecorder:
             "return": round(float(play.get("return", 0.0)), 6),
             "max_tower_height": float(play.get("max_tower_height", 0.0)),
             "final_tower_height": float(play.get("final_tower_height", play.get("max_tower_height", 0.0))),
+            "max_stack_blocks": int(play.get("max_stack_blocks", 0)),
+            "final_stack_blocks": int(play.get("final_stack_blocks", play.get("max_stack_blocks", 0))),
             "collisions": int(play.get("collisions", 0)),
             "growths": int(play.get("growths", 0)),
             "drops": int(play.get("drops", 0)),
@@ -104,23 +108,35 @@ class PlayCallback(BaseCallback):
         self.checkpoint_every = checkpoint_every
         self.save_buffer = save_buffer
         self._last_ckpt_play = start_play
+        self._checkpoint_due = False
+        self._stop_due = False
 
     @property
     def plays(self) -> int:
         return self.recorder.plays
 
     def _on_step(self) -> bool:
+        # SB3 calls this after each env step but *before* it stores that step's transitions in the replay
+        # buffer. A checkpoint or a stop decided now would miss them, so both wait for the next call, when the
+        # step that ended the play is stored (and a step taken after the budget is dropped, never half-kept).
+        if self._checkpoint_due:
+            self._checkpoint_due = False
+            self.save_checkpoint()
+        if self._stop_due:
+            return False
         for info in self.locals.get("infos", ()):
             play = info.get("play")
-            if play is None:
+            if play is None or (self.stop_at_play is not None and self.plays >= self.stop_at_play):
                 continue
             row = self.recorder.record(play, self.num_timesteps)
-            for key in ("return", "max_tower_height", "collisions", "growths", "abandoned"):
+            for key in ("return", "max_stack_blocks", "max_tower_height", "collisions", "growths", "abandoned"):
                 self.logger.record_mean(f"play/{key}", row[key])
             self.logger.record("play/count", row["play"])
         if self.checkpoint_every > 0 and self.plays - self._last_ckpt_play >= self.checkpoint_every:
-            self.save_checkpoint()
-        return self.stop_at_play is None or self.plays < self.stop_at_play
+            self._checkpoint_due = True
+            self._last_ckpt_play = self.plays
+        self._stop_due = self.stop_at_play is not None and self.plays >= self.stop_at_play
+        return True
 
     def save_checkpoint(self) -> Path:
         """Write the checkpoint next to the old one, then swap, so that a kill never leaves half of one."""

@@ -1,4 +1,4 @@
-"""Learning curves as a PNG: return, tower height and collisions per play, runs side by side.
+"""Learning curves as a PNG: return, tallest stack and collisions per play, runs side by side.
 
 Like the paper's Fig. 4 (TD3) and Fig. 5 (SAC): one column per run (e.g. SAC | TD3), one row per
 measure, the raw per-play values faint and a rolling mean on top; random pre-collection plays shaded.
@@ -20,7 +20,7 @@ from agent.envs import scene_api
 
 MEASURES = (
     ("return", "return per play"),
-    ("max_tower_height", "tower height per play [blocks]"),
+    ("max_stack_blocks", "tallest stack per play [blocks]"),
     ("collisions", "collisions per play"),
 )
 
@@ -38,7 +38,10 @@ def read_plays(path: str | Path) -> dict[str, np.ndarray]:
     for key in ("play", "return", "max_tower_height", "collisions"):
         cols[key] = np.array([float(r[key]) for r in rows])
     cols["random"] = np.array([r.get("phase") == "random" for r in rows])
-    cols["max_tower_height"] = np.array([scene_api.tower_blocks(h) for h in cols["max_tower_height"]], dtype=float)
+    if rows[0].get("max_stack_blocks") not in (None, ""):
+        cols["max_stack_blocks"] = np.array([float(r["max_stack_blocks"]) for r in rows])
+    else:  # a run logged before the stack measure: its height in 8 cm layers
+        cols["max_stack_blocks"] = np.array([scene_api.tower_blocks(h) for h in cols["max_tower_height"]], float)
     return cols
 
 

@@ -12,8 +12,14 @@ The scene measures; the client decides what is good. :func:`shaped_reward` turns
 * ``p_collapse = -0.05`` when the tower shrank.
 * ``r_ctrl``: up to 0.15, the mean of a distance term (TCP-block, 0.12-0.4 m) and a
   quaternion-angle term (TCP-block shortest arc, 0.3-0.8 rad), each scaled to [0, 0.15].
-* ``p_stuck = -0.05`` when the block stayed in the gripper.
-* ``r_growth = +0.7`` when the tower grew.
+* ``p_stuck = -0.05`` when the block stayed in the gripper; a stuck block earns no ``r_ctrl`` (it rests
+  at the TCP by construction: the control terms would pay for the fault).
+* ``r_growth = +0.7`` when the tower grew: by default the tallest connected stack on the play field gained
+  a block (``growth_measure="stack"``, the scene's ``grew``); ``"height"`` pays for a higher top instead
+  (``height_grew``). Blocks off the field or on the block source never grow a tower in either measure.
+
+The angle term uses the scene's TCP-block angle, which is taken up to the block's symmetry (a square block
+turned 90 deg about its vertical axis is the same block).
 
 The range is -0.25 (collision) to 1.0 (0.15 + 0.15 + 0.7).
 
@@ -32,6 +38,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
+from typing import Literal
 
 from agent.envs.scene_api import StepInfo
 
@@ -52,6 +59,8 @@ class RewardParams:
     ctrl_q_max: float = 0.8
     stuck: float = -0.05
     growth: float = 0.7
+    #: what counts as growth: the tallest stack gained a block ("stack"), or the top rose ("height")
+    growth_measure: Literal["stack", "height"] = "stack"
 
 
 PAPER = RewardParams()
@@ -101,10 +110,13 @@ def shaped_reward(info: StepInfo, p: RewardParams = PAPER) -> RewardTerms:
     if info.collided:
         return RewardTerms(total=p.collision, collision=p.collision)
     prox = proximity_reward(info.tcp_tip_distance, p)
-    ctrl = control_reward(info.tcp_block_distance, info.tcp_block_angle, p)
+    ctrl = 0.0 if info.stuck else control_reward(info.tcp_block_distance, info.tcp_block_angle, p)
     collapse = p.collapse if info.collapsed else 0.0
     stuck = p.stuck if info.stuck else 0.0
-    growth = p.growth if info.grew else 0.0
+    if p.growth_measure not in ("stack", "height"):
+        raise ValueError(f"expected growth_measure 'stack' or 'height', got {p.growth_measure!r}")
+    grew = info.grew if p.growth_measure == "stack" else info.height_grew
+    growth = p.growth if grew and not info.stuck else 0.0
     total = prox + collapse + ctrl + stuck + growth
     return RewardTerms(
         total=total, proximity=prox, collapse=collapse, control=ctrl, stuck=stuck, growth=growth

@@ -1,14 +1,23 @@
-"""SAC and TD3 training (stable-baselines3) with the paper's appendix settings as defaults.
+"""SAC and TD3 training with the paper's appendix settings as defaults, on one of two learner backends.
+
+Backends (``--backend``, ``TrainConfig.backend``; see ``agent/learners.py``): ``sb3`` (stable-baselines3,
+PyTorch; the default) or ``sbx`` (sbx-rl, JAX with jit-compiled updates: the same SAC/TD3, faster
+per gradient step on a CPU, ``bench/learner_speed.py``). sbx also offers TQC and CrossQ (``--algo tqc|crossq``).
+Every backend and algorithm gets the same settings below; the run folder is the same for all of them.
 
 Both: Adam, learning rate 3e-4 for every network, [256, 256] ReLU, discount 0.99, batch 256.
 SAC: 1 gradient step per action, an update every 200 actions, tau 0.005 (automatic entropy tuning).
-TD3: 0.625 gradient steps per action, i.e. 500 gradient steps every 800 actions; SB3's TD3 defaults
-otherwise (tau 0.005, policy delay 2, target noise 0.2/0.5) and Gaussian exploration noise 0.1.
+TD3: 0.625 gradient steps per action, i.e. 500 gradient steps every 800 actions; tau 0.005, policy delay 2,
+target noise 0.2/0.5 (SB3's and sbx's TD3 defaults, passed explicitly) and Gaussian exploration noise 0.1.
+TQC (sbx): SAC's schedule and settings, 2 critics of 25 quantiles, the top 2 per critic dropped (TQC's paper).
+CrossQ (sbx): SAC's schedule, learning rate, net and entropy tuning; no target networks (so no tau), batch
+normalisation in actor and critic, Adam beta1 0.5 and an actor update every 3 critic updates (sbx's CrossQ
+defaults). sbx's CrossQ would widen the critic to [1024, 1024]; here it keeps [256, 256] like the others.
 
 "Actions between updates" counts actions over all sessions: with ``n_envs`` sessions SB3 steps them
 together, so ``train_freq`` is ``200 // n_envs`` (SAC) / ``800 // n_envs`` (TD3) vector steps.
 
-A run lives in one folder: ``run.json`` (its settings), ``plays.csv`` (one row per play),
+A run lives in one folder: ``run.json`` (its settings, the backend included), ``plays.csv`` (one row per play),
 ``logs/segment_<k>/`` (SB3 CSV + TensorBoard, one segment per start or resume), ``checkpoint/``
 (``model.zip``, ``replay_buffer.pkl``, ``state.json``; written every K plays and at the end).
 """
@@ -30,19 +39,23 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
+from agent import learners
 from agent.logs import PlayCallback
 from agent.precollect import Transitions, fill_replay_buffer
 from agent.vec import make_vec_env
 
 logger = logging.getLogger(__name__)
 
-Algo = Literal["sac", "td3"]
+Algo = Literal["sac", "td3", "tqc", "crossq"]
+#: the sb3 classes (kept for callers of the one-backend days); ``learners.algo_class`` covers every backend
 ALGOS: dict[str, type[OffPolicyAlgorithm]] = {"sac": SAC, "td3": TD3}
 
 
 @dataclass
 class TrainConfig:
     algo: Algo = "sac"
+    #: ``sb3`` (stable-baselines3, PyTorch) or ``sbx`` (sbx-rl, JAX); a run.json without it is an sb3 run
+    backend: learners.Backend = "sb3"
     run_dir: str = "runs/sac"
     env_id: str = "deepbuilder/BlockStackingLocal-v0"
     env_kwargs: dict[str, Any] = field(default_factory=dict)
@@ -69,6 +82,13 @@ class TrainConfig:
     td3_actions_per_update: int = 800
     td3_gradient_steps_per_update: int = 500
     td3_action_noise: float = 0.1
+    td3_policy_delay: int = 2
+    td3_target_policy_noise: float = 0.2
+    td3_target_noise_clip: float = 0.5
+    # the algorithms the paper did not have (sbx); both on SAC's schedule
+    tqc_n_quantiles: int = 25
+    tqc_top_quantiles_to_drop_per_net: int = 2
+    crossq_policy_delay: int = 3
     torch_threads: int = 1
     device: str = "cpu"
     progress_bar: bool = True
@@ -84,7 +104,7 @@ class TrainConfig:
 
 def _schedule(cfg: TrainConfig) -> tuple[int, int]:
     """(train_freq in vector steps, gradient steps per update) from the per-action figures."""
-    if cfg.algo == "sac":
+    if cfg.algo != "td3":  # SAC, and TQC and CrossQ on SAC's schedule
         freq = max(1, cfg.sac_actions_per_update // cfg.n_envs)
         grad = max(1, round(freq * cfg.n_envs * cfg.sac_gradient_steps_per_action))
     else:
@@ -94,6 +114,7 @@ def _schedule(cfg: TrainConfig) -> tuple[int, int]:
 
 
 def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPolicyAlgorithm:
+    learners.check(cfg.backend, cfg.algo)
     freq, grad = _schedule(cfg)
     size = cfg.buffer_size or min(1_000_000, max(10_000, pre_transitions + cfg.plays * cfg.drops_per_play + 1000))
     starts = cfg.learning_starts if cfg.learning_starts is not None else (0 if pre_transitions else 100)
@@ -106,17 +127,37 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
         "gamma": cfg.gamma,
         "train_freq": (freq, "step"),
         "gradient_steps": grad,
-        "policy_kwargs": {"net_arch": list(cfg.net_arch), "activation_fn": torch.nn.ReLU},
+        "policy_kwargs": {"net_arch": list(cfg.net_arch), "activation_fn": learners.relu(cfg.backend)},
         "seed": cfg.seed,
         "device": cfg.device,
         "verbose": 0,
     }
+    cls = learners.algo_class(cfg.backend, cfg.algo)
     if cfg.algo == "sac":
-        return SAC("MlpPolicy", venv, ent_coef="auto", **common)
+        return cls("MlpPolicy", venv, ent_coef="auto", **common)
     if cfg.algo == "td3":
         noise = NormalActionNoise(np.zeros(6), cfg.td3_action_noise * np.ones(6))
-        return TD3("MlpPolicy", venv, action_noise=noise, **common)
-    raise ValueError(f"expected algo 'sac' or 'td3', got {cfg.algo!r}")
+        return cls(
+            "MlpPolicy",
+            venv,
+            action_noise=noise,
+            policy_delay=cfg.td3_policy_delay,
+            target_policy_noise=cfg.td3_target_policy_noise,
+            target_noise_clip=cfg.td3_target_noise_clip,
+            **common,
+        )
+    if cfg.algo == "tqc":
+        common["policy_kwargs"]["n_quantiles"] = cfg.tqc_n_quantiles
+        return cls(
+            "MlpPolicy",
+            venv,
+            ent_coef="auto",
+            top_quantiles_to_drop_per_net=cfg.tqc_top_quantiles_to_drop_per_net,
+            **common,
+        )
+    # CrossQ: no target networks, hence no tau
+    del common["tau"]
+    return cls("MlpPolicy", venv, ent_coef="auto", policy_delay=cfg.crossq_policy_delay, **common)
 
 
 def _next_segment(run_dir: Path) -> Path:
@@ -129,6 +170,7 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
     """Train (or resume) the run in ``cfg.run_dir`` until it has ``cfg.plays`` plays; returns a summary.
 
     ``callbacks`` are extra SB3 callbacks run after the play logger (e.g. an evaluation schedule)."""
+    learners.check(cfg.backend, cfg.algo)  # before any session is opened
     torch.set_num_threads(cfg.torch_threads)
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -141,7 +183,7 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
                 raise FileNotFoundError(f"expected a checkpoint in {ckpt}, found none")
             state = json.loads((ckpt / "state.json").read_text())
             start_play = int(state["plays"])
-            model = ALGOS[cfg.algo].load(ckpt / "model.zip", env=venv, device=cfg.device)
+            model = learners.algo_class(cfg.backend, cfg.algo).load(ckpt / "model.zip", env=venv, device=cfg.device)
             if (ckpt / "replay_buffer.pkl").exists():
                 model.load_replay_buffer(ckpt / "replay_buffer.pkl")
             logger.info("resuming %s at play %d (%d actions)", run_dir, start_play, model.num_timesteps)

@@ -106,7 +106,8 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         scene_seed = int(self.np_random.integers(0, 2**31 - 1))
         content = self._reset_scene(scene_seed)
         self._drops = 0
-        self._play = {"return": 0.0, "collisions": 0, "growths": 0, "max_tower_height": 0.0, "seconds": {}}
+        self._play = {"return": 0.0, "collisions": 0, "growths": 0, "max_tower_height": 0.0, "max_stack_blocks": 0,
+                      "seconds": {}}
         self._obs = self._observe(scene_api.height_field_of(content))
         return self._obs.copy(), {"scene_seed": scene_seed}
 
@@ -154,6 +155,7 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._play["collisions"] += int(step.collided)
         self._play["growths"] += int(step.grew)
         self._play["max_tower_height"] = max(self._play["max_tower_height"], step.tower_height)
+        self._play["max_stack_blocks"] = max(self._play["max_stack_blocks"], step.stack_blocks)
         info = step.as_info()
         del info["timings"]  # wall-clock figures differ run to run; see ``last_timings``
         info["reward_terms"] = terms.as_dict()
@@ -161,7 +163,8 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         truncated = self._drops >= self.max_drops
         if truncated:
             info["play"] = dict(
-                self._play, drops=self._drops, final_tower_height=step.tower_height, abandoned=False
+                self._play, drops=self._drops, final_tower_height=step.tower_height,
+                final_stack_blocks=step.stack_blocks, abandoned=False,
             )
         return self._obs.copy(), float(terms.total), False, truncated, info
 

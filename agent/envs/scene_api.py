@@ -30,6 +30,9 @@ FIELDS: dict[str, str] = {
     "height_field": "height_field",
     "tower_height_before": "tower_height_before",
     "tower_height": "tower_height_after",
+    "stack_blocks_before": "stack_blocks_before",
+    "stack_blocks": "stack_blocks_after",
+    "height_grew": "height_grew",
     "tower_tip": "tower_tip",
     "tcp_pose": "tcp_pose",
     "tcp_tip_distance": "tcp_tip_distance",
@@ -54,7 +57,8 @@ BLOCK_HEIGHT_M = 0.08
 
 
 def tower_blocks(height_m: float) -> int:
-    """A tower height in blocks: whole 8 cm layers (1 cm tolerance); one block on its side (12 cm) is 1."""
+    """A tower height in 8 cm layers (1 cm tolerance; one block on its side, 12 cm, is 1). This is the height
+    measure; the default measure of a tower is the scene's stack count (``StepInfo.stack_blocks``)."""
     return int((height_m + 0.01) // BLOCK_HEIGHT_M)
 
 
@@ -63,8 +67,12 @@ class StepInfo:
     """What one action did, in the agent's words. Distances in m, angles in rad."""
 
     height_field: np.ndarray  # (12, 12) float, metres above the table
+    #: top of the highest block of a stack on the play field (m above the table)
     tower_height: float
     tower_height_before: float = 0.0
+    #: blocks in the tallest connected stack on the play field (the default tower measure)
+    stack_blocks: int = 0
+    stack_blocks_before: int = 0
     collision: str | None = None
     #: False when P2 found no path to a collision-free pose: the paper discards the action with a penalty
     reachable: bool = True
@@ -73,7 +81,10 @@ class StepInfo:
     tcp_block_angle: float = float("inf")
     stuck: bool = False
     collapsed: bool = False
+    #: the tallest stack gained a block (the new block is in a stack on the field)
     grew: bool = False
+    #: the tower height rose by more than 1 cm with the new block in a stack on the field
+    height_grew: bool = False
     block_count: int = 0
     clipped: bool = False
     tower_tip: tuple[float, ...] = ()
@@ -90,6 +101,8 @@ class StepInfo:
         return {
             "tower_height": self.tower_height,
             "tower_height_before": self.tower_height_before,
+            "stack_blocks": self.stack_blocks,
+            "stack_blocks_before": self.stack_blocks_before,
             "collision": self.collision,
             "collided": self.collided,
             "reachable": self.reachable,
@@ -99,6 +112,7 @@ class StepInfo:
             "stuck": self.stuck,
             "collapsed": self.collapsed,
             "grew": self.grew,
+            "height_grew": self.height_grew,
             "block_count": self.block_count,
             "clipped": self.clipped,
             "tower_tip": self.tower_tip,
@@ -136,6 +150,8 @@ def parse_step(content: Mapping[str, Any]) -> StepInfo:
         height_field=height_field_of(content),
         tower_height=_float(content.get(f["tower_height"]), 0.0),
         tower_height_before=_float(content.get(f["tower_height_before"]), 0.0),
+        stack_blocks=int(content.get(f["stack_blocks"]) or 0),
+        stack_blocks_before=int(content.get(f["stack_blocks_before"]) or 0),
         collision=None if collision is None else str(collision),
         reachable=bool(content.get(f["reachable"], True)),
         tcp_tip_distance=_float(content.get(f["tcp_tip_distance"]), float("inf")),
@@ -144,6 +160,7 @@ def parse_step(content: Mapping[str, Any]) -> StepInfo:
         stuck=bool(content.get(f["stuck"], False)),
         collapsed=bool(content.get(f["collapsed"], False)),
         grew=bool(content.get(f["grew"], False)),
+        height_grew=bool(content.get(f["height_grew"], False)),
         block_count=int(content.get(f["block_count"]) or 0),
         clipped=bool(content.get(f["clipped"], False)),
         tower_tip=tuple(float(x) for x in tip),

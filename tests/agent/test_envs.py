@@ -1,4 +1,5 @@
-"""Every registered id: the env checkers, a seeded replay, bad input, and a worker killed mid-episode."""
+"""Every registered id: the env checkers, a seeded replay over drops that stack, HTTP and in-process agreement,
+bad input, and a worker killed mid-episode."""
 
 from __future__ import annotations
 
@@ -18,9 +19,30 @@ from agent.envs import ENV_IDS, ENVS
 from agent.envs.backends import HttpBackend, LocalBackend
 from agent.envs.block_stacking import BlockStackingEnv
 from tests.agent.conftest import TOKEN
+from tests.support.poses import SOURCE_ACTION, action_at
 
-#: fixed actions: a few reachable-looking poses and random ones (the same every run)
+#: fixed actions: random ones (most collide at P1)
 ACTIONS = np.random.default_rng(7).uniform(-1, 1, size=(6, 6)).astype(np.float32)
+#: drops that build: three blocks stacked at (-0.7, 0.1), one on the source, one off the field, one dropped from
+#: 30 cm elsewhere on the field, a random collision, and a fourth on the stack
+BUILD = np.array([
+    action_at(-0.7, 0.1, 0.06), action_at(-0.7, 0.1, 0.14), action_at(-0.7, 0.1, 0.22), SOURCE_ACTION,
+    action_at(-0.7, 0.72, 0.06), action_at(-0.95, -0.25, 0.3), ACTIONS[0].tolist(), action_at(-0.7, 0.1, 0.30),
+], dtype=np.float32)
+#: what BUILD does: the tallest stack after each action
+BUILD_STACKS = [1, 2, 3, 3, 3, 3, 3, 4]
+
+
+def assert_builds(rewards: list[float], infos: list[dict], observations: list[np.ndarray]) -> None:
+    """BUILD really dropped, stacked and grew: not a run of collision penalties on an empty table."""
+    assert [i["stack_blocks"] for i in infos] == BUILD_STACKS
+    assert [i["grew"] for i in infos] == [True, True, True, False, False, False, False, True]
+    assert infos[6]["collided"] and rewards[6] == pytest.approx(-0.25)
+    assert all(r > 0.7 for k, r in enumerate(rewards) if infos[k]["grew"])
+    assert all(r < 0.31 for k, r in enumerate(rewards) if not infos[k]["grew"])
+    assert infos[-1]["tower_height"] == pytest.approx(0.32, abs=5e-3)
+    assert infos[-1]["block_count"] == 7  # source and off-field blocks exist, but count for nothing
+    assert observations[-1].max() * 1.6 == pytest.approx(0.32, abs=0.05)  # the height field sees the stack
 
 
 def replay(env: gym.Env, seed: int, actions: np.ndarray) -> tuple[list[Any], list[Any], list[dict]]:
@@ -55,15 +77,16 @@ def test_env_checkers(env_id: str, env_kwargs: Any) -> None:
 def test_seeded_replay_is_reproducible(env_id: str, env_kwargs: Any) -> None:
     env = gym.make(env_id, **env_kwargs(env_id, f"replay-{env_id.split('/')[1]}"))
     try:
-        obs_a, rew_a, info_a = replay(env, 123, ACTIONS)
-        obs_b, rew_b, info_b = replay(env, 123, ACTIONS)
-        obs_c, _, _ = replay(env, 124, ACTIONS[:1])
+        obs_a, rew_a, info_a = replay(env, 123, BUILD)
+        obs_b, rew_b, info_b = replay(env, 123, BUILD)
+        obs_c, _, _ = replay(env, 124, BUILD[:1])
     finally:
         env.close()
+    assert_builds(rew_a, info_a, obs_a)
     for a, b in zip(obs_a, obs_b, strict=True):
         np.testing.assert_array_equal(a, b)
     assert rew_a == rew_b
-    assert [i["tower_height"] for i in info_a] == [i["tower_height"] for i in info_b]
+    assert info_a == info_b
     assert not np.array_equal(obs_a[0], obs_c[0])  # another seed, another noise
     assert obs_a[0].shape == (144,) and obs_a[0].dtype == np.float32
 
@@ -74,11 +97,14 @@ def test_http_and_in_process_agree(env_kwargs: Any) -> None:
     for env_id in ENV_IDS:
         env = gym.make(env_id, obs_noise_std=0.0, **env_kwargs(env_id, "agree"))
         try:
-            results.append(replay(env, 5, ACTIONS))
+            results.append(replay(env, 5, BUILD))
         finally:
             env.close()
-    (obs_h, rew_h, _), (obs_l, rew_l, _) = results
+    (obs_h, rew_h, info_h), (obs_l, rew_l, info_l) = results
+    assert_builds(rew_h, info_h, obs_h)
     np.testing.assert_allclose(rew_h, rew_l, atol=1e-9)
+    assert [i["stack_blocks"] for i in info_h] == [i["stack_blocks"] for i in info_l]
+    np.testing.assert_allclose([i["tower_tip"] for i in info_h], [i["tower_tip"] for i in info_l], atol=1e-9)
     for a, b in zip(obs_h, obs_l, strict=True):
         np.testing.assert_allclose(a, b, atol=1e-6)
 

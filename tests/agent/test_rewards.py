@@ -1,4 +1,6 @@
-"""Each term of the paper's reward shaping, with the text's direction (nearer earns more)."""
+"""Each term of the paper's reward shaping, with the text's direction (nearer earns more); and the reward of the
+real scene under actions that try to game it (stuck blocks, the block source, off-field drops, the corners of the
+action space)."""
 
 from __future__ import annotations
 
@@ -74,6 +76,9 @@ def test_collapse_stuck_growth() -> None:
     assert shaped_reward(info(collapsed=True)).collapse == pytest.approx(-0.05)
     assert shaped_reward(info(collapsed=True)).total == pytest.approx(-0.05)
     assert shaped_reward(info(stuck=True)).stuck == pytest.approx(-0.05)
+    # a stuck block rests at the TCP by construction: no control reward for it, and no growth
+    stuck = shaped_reward(info(stuck=True, grew=True, tcp_block_distance=0.0, tcp_block_angle=0.0))
+    assert stuck.control == 0.0 and stuck.growth == 0.0 and stuck.total == pytest.approx(-0.05)
     assert shaped_reward(info(grew=True)).growth == pytest.approx(0.7)
     assert shaped_reward(info()).total == pytest.approx(0.0)
 
@@ -125,6 +130,9 @@ def test_parse_step_maps_the_scene_reply() -> None:
     assert not s.collided
     assert s.tcp_pose == (0.1, 0.2, 0.3, 0.0, 0.0, 0.0, 1.0)
     assert s.timings == {"planning": 0.01, "physics": 0.02}
+    assert (s.stack_blocks, s.stack_blocks_before, s.height_grew) == (0, 0, False)
+    s2 = parse_step({**reply, "stack_blocks_after": 2, "stack_blocks_before": 1, "height_grew": True})
+    assert (s2.stack_blocks, s2.stack_blocks_before, s2.height_grew) == (2, 1, True)
     assert parse_step({**reply, "reachable": False}).collided
     assert parse_step({**reply, "collision": "static"}).collided
 
@@ -133,3 +141,121 @@ def test_tower_blocks() -> None:
     from agent.envs.scene_api import tower_blocks
 
     assert [tower_blocks(h) for h in (0.0, 0.075, 0.08, 0.12, 0.159, 0.24, 0.4)] == [0, 1, 1, 1, 2, 3, 5]
+
+
+def test_growth_measure_stack_or_height() -> None:
+    stack_only = info(grew=True, height_grew=False)
+    height_only = info(grew=False, height_grew=True)
+    assert shaped_reward(stack_only).growth == pytest.approx(0.7) and shaped_reward(height_only).growth == 0.0
+    by_height = RewardParams(growth_measure="height")
+    assert shaped_reward(stack_only, by_height).growth == 0.0
+    assert shaped_reward(height_only, by_height).growth == pytest.approx(0.7)
+    with pytest.raises(ValueError, match="growth_measure"):
+        shaped_reward(stack_only, RewardParams(growth_measure="volume"))  # type: ignore[arg-type]
+
+
+# ------------------------------------------------------------------ the real scene, adversarial actions
+@pytest.fixture(scope="module")
+def scene(tmp_path_factory: pytest.TempPathFactory):
+    from services.worker.scenes.block_stacking import BlockStackingConfig, BlockStackingScene
+
+    s = BlockStackingScene(BlockStackingConfig(), tmp_path_factory.mktemp("scene"))
+    yield s
+    s.close()
+
+
+def _step(scene, action: list[float]):
+    from services.worker.scenes.block_stacking import ActArgs
+
+    step = parse_step(scene.act(ActArgs(action=list(action))))
+    return step, shaped_reward(step)
+
+
+def _reset(scene, seed: int = 0) -> None:
+    from services.worker.scenes.block_stacking import ResetArgs
+
+    scene.reset(ResetArgs(seed=seed))
+
+
+def test_real_stuck_block_earns_no_control_reward(scene) -> None:
+    from services.worker.scenes.block_stacking import ACTION_SPAN
+    from tests.support.poses import action_at, joints_at
+
+    _reset(scene)
+    q = joints_at(-0.8, 0.0, 0.6, np.eye(3))  # TCP z up: the released block lies in the open gripper
+    step, terms = _step(scene, (q / ACTION_SPAN).tolist())
+    assert step.stuck and not step.collided
+    assert step.tcp_block_distance < 0.12  # it rests at the TCP: the control terms would pay in full
+    assert terms.control == 0.0 and terms.growth == 0.0
+    assert terms.total == pytest.approx(terms.proximity - 0.05)
+    _reset(scene)
+    _, clean_high = _step(scene, action_at(-0.8, 0.0, 0.6))  # a clean drop from 56 cm over the field
+    assert terms.total < clean_high.total
+
+
+def test_real_block_turned_a_quarter_earns_the_full_angle_term(scene, monkeypatch) -> None:
+    import math
+
+    import pybullet as p
+
+    from services.sim import world
+    from tests.support.poses import action_at
+
+    create = world.create_block
+
+    def turned(client, spec, position, quaternion=(0.0, 0.0, 0.0, 1.0)):
+        q = p.multiplyTransforms((0, 0, 0), quaternion, (0, 0, 0), p.getQuaternionFromEuler((0, 0, math.pi / 2)))[1]
+        return create(client, spec, position, q)
+
+    _reset(scene)
+    monkeypatch.setattr(world, "create_block", turned)
+    step, terms = _step(scene, action_at(-0.7, 0.0, 0.06))
+    assert step.tcp_block_angle < 0.03  # the same block: no angle between it and the TCP
+    assert terms.control == pytest.approx(0.15)  # 2 cm below the TCP, no angle: both terms in full
+
+
+def test_real_source_and_off_field_drops_never_pay_growth(scene) -> None:
+    from tests.support.poses import SOURCE_ACTION, action_at
+
+    dropped = 0
+    # two blocks on the source (a third would block the home pose), then, afresh, four off the field
+    for k, action in enumerate((SOURCE_ACTION, SOURCE_ACTION, action_at(-0.7, 0.72, 0.06),
+                                action_at(-0.7, 0.72, 0.14), action_at(-1.22, 0.2, 0.06),
+                                action_at(-0.5, -0.6, 0.06))):
+        if k in (0, 2):
+            _reset(scene)
+        step, terms = _step(scene, action)
+        dropped += not step.collided and not step.stuck
+        assert terms.growth == 0.0 and step.stack_blocks == 0 and step.tower_height == 0.0
+        assert terms.total < 0.31  # proximity + control at most: never a growth reward
+    assert dropped == 6
+
+
+def test_corners_and_faces_of_the_action_space_earn_growth_only_for_a_stack_on_the_field(scene) -> None:
+    from services.worker.scenes.block_stacking import NoArgs
+
+    _reset(scene)
+    for corner in itertools.product((-1.0, 1.0), repeat=6):  # every corner collides (measured): the penalty only
+        step, terms = _step(scene, list(corner))
+        assert step.collided and terms.total == pytest.approx(-0.25)
+    rng = np.random.default_rng(11)
+    faces = np.where(rng.random((300, 6)) < 0.5, rng.choice([-1.0, 1.0], (300, 6)), rng.uniform(-1, 1, (300, 6)))
+    grew = dropped = 0
+    for k, action in enumerate(faces):
+        if k % 20 == 0:
+            _reset(scene, k)
+        before = scene.state(NoArgs())
+        step, terms = _step(scene, action.tolist())
+        after = scene.state(NoArgs())
+        dropped += not step.collided
+        if terms.growth > 0:
+            grew += 1
+            assert after["stack_blocks"] == before["stack_blocks"] + 1
+            assert after["stack_levels"][-1] >= 1  # the new block is in a stack on the field
+            x, y = after["blocks"][-1][:2]
+            assert abs(x + 0.7) <= 0.48 and abs(y) <= 0.48  # over the play field
+        else:
+            assert after["stack_blocks"] <= before["stack_blocks"]
+        assert -0.25 <= terms.total <= 1.0
+    print(f"faces: {dropped} of 300 dropped, {grew} grew")
+    assert dropped >= 5  # enough real drops that the checks above meant something

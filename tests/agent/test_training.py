@@ -152,3 +152,158 @@ def test_cli_env_kwargs(monkeypatch: pytest.MonkeyPatch) -> None:
     assert local == {"config": {}, "obs_noise_std": 0.0}
     with pytest.raises(SystemExit):
         env_kwargs(build_parser().parse_args(["eval", "--random", "--config", "[1]"]))
+
+
+# --- the sbx (JAX) learner backend (issue 14) -------------------------------------------------------------------
+# Short episodes (max_drops 5) and updates every 20 actions keep these runs at a few dozen actions.
+
+SBX_ENV = {"max_drops": 5}
+
+
+def sbx_config(run_dir: Path, algo: str, plays: int, buffer: Path | None = None) -> TrainConfig:
+    return TrainConfig(
+        algo=cast(Any, algo), backend="sbx", run_dir=str(run_dir), env_kwargs=dict(SBX_ENV), drops_per_play=5,
+        plays=plays, buffer=str(buffer) if buffer else None, batch_size=32, checkpoint_every=5, progress_bar=False,
+        sac_actions_per_update=20, td3_actions_per_update=20, td3_gradient_steps_per_update=10, log_interval=1,
+    )
+
+
+@pytest.fixture(scope="module")
+def small_buffer(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
+    """Two random plays of five drops through the real in-process scene, saved like ``deepbuilder precollect``."""
+    from agent.precollect import collect_random
+    from agent.vec import make_vec_env
+
+    venv = make_vec_env("deepbuilder/BlockStackingLocal-v0", 1, dict(SBX_ENV), session="sbx-pre", seed=3)
+    try:
+        data, _ = collect_random(venv, 2, seed=3, progress=False)
+    finally:
+        venv.close()
+    path = data.save(tmp_path_factory.mktemp("sbx") / "random.npz")
+    return path, len(data)
+
+
+def buffer_size(run: Path) -> int:
+    from stable_baselines3.common.save_util import load_from_pkl
+
+    return int(load_from_pkl(run / "checkpoint" / "replay_buffer.pkl").size())
+
+
+def test_sbx_paper_defaults_and_extra_algos() -> None:
+    import flax.linen as nn
+    import gymnasium as gym
+    import optax
+    import sbx
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    venv = DummyVecEnv([lambda: gym.make("deepbuilder/BlockStackingLocal-v0")])
+    try:
+        models = {a: build_model(TrainConfig(algo=cast(Any, a), backend="sbx", plays=10), venv)
+                  for a in ("sac", "td3", "tqc", "crossq")}
+    finally:
+        venv.close()
+    for algo, cls in (("sac", sbx.SAC), ("td3", sbx.TD3), ("tqc", sbx.TQC), ("crossq", sbx.CrossQ)):
+        m = models[algo]
+        assert type(m) is cls
+        assert m.learning_rate == pytest.approx(3e-4) and (m.gamma, m.batch_size) == (0.99, 256)
+        assert m.policy.net_arch_pi == [256, 256] and m.policy.net_arch_qf == [256, 256]  # not CrossQ's 1024
+        assert m.policy.activation_fn is nn.relu and m.policy.optimizer_class is optax.adam
+        freq, grad = (800, 500) if algo == "td3" else (200, 200)
+        assert (cast(TrainFreq, m.train_freq).frequency, m.gradient_steps) == (freq, grad)
+    for algo in ("sac", "td3", "tqc"):
+        assert models[algo].tau == 0.005
+    td3 = models["td3"]
+    assert (td3.policy_delay, td3.target_policy_noise, td3.target_noise_clip) == (2, 0.2, 0.5)
+    assert td3.action_noise is not None and np.allclose(td3.action_noise._sigma, 0.1)
+    assert models["sac"].ent_coef_init == "auto" and models["sac"].target_entropy == -6
+    tqc = models["tqc"]
+    assert (tqc.policy.n_quantiles, tqc.policy_kwargs["top_quantiles_to_drop_per_net"]) == (25, 2)
+    assert models["crossq"].policy_delay == 3 and models["crossq"].policy.batch_norm
+
+
+def test_cli_refuses_algorithms_a_backend_lacks(tmp_path: Path) -> None:
+    from agent import learners
+
+    for algo in ("crossq", "tqc"):
+        with pytest.raises(SystemExit, match=f"expected algo one of sac, td3 for backend 'sb3', got '{algo}'"):
+            main(["train", "--algo", algo, "--run-dir", str(tmp_path / algo), "--no-progress"])
+        with pytest.raises(ValueError, match="offered by backend sbx"):
+            learners.check("sb3", algo)
+        assert not (tmp_path / algo).exists()  # refused before anything was written
+    with pytest.raises(ValueError, match="expected backend one of sb3, sbx, got 'keras'"):
+        learners.check("keras", "sac")
+    # a resume may not switch the learner under a run
+    run = tmp_path / "run"
+    run.mkdir()
+    TrainConfig(algo="sac", backend="sbx", run_dir=str(run)).save(run / "run.json")
+    with pytest.raises(SystemExit, match=r"expected --backend sbx .* got --backend sb3"):
+        main(["train", "--resume", "--backend", "sb3", "--run-dir", str(run), "--no-progress"])
+    with pytest.raises(SystemExit, match=r"expected --algo sac .* got --algo td3"):
+        main(["train", "--resume", "--algo", "td3", "--run-dir", str(run), "--no-progress"])
+
+
+def test_sbx_sac_run_buffer_resume_eval(tmp_path: Path, small_buffer: tuple[Path, int],
+                                        capsys: pytest.CaptureFixture[str]) -> None:
+    import sbx
+
+    from agent.evaluate import load_policy
+    from agent.train import train
+
+    buf, pre = small_buffer
+    run = tmp_path / "sbx_sac"
+    assert train(sbx_config(run, "sac", plays=12, buffer=buf)) == {"run_dir": str(run), "plays": 12, "timesteps": 60}
+    assert json.loads((run / "run.json").read_text())["backend"] == "sbx"
+    ckpt = run / "checkpoint"
+    assert json.loads((ckpt / "state.json").read_text()) == {"plays": 12, "timesteps": 60}
+    assert buffer_size(run) == pre + 60  # the pre-collected transitions, then every action of the run
+    assert [int(r["play"]) for r in rows(run / "plays.csv")] == list(range(1, 13))
+    seg0 = run / "logs" / "segment_0"
+    assert list(seg0.glob("events.out.tfevents.*")), "no TensorBoard file"
+    progress = rows(seg0 / "progress.csv")
+    losses = [float(r["train/critic_loss"]) for r in progress if r.get("train/critic_loss")]
+    assert losses and all(np.isfinite(losses)), "sbx SAC logged no update"
+    trained = load_policy(run)
+    assert type(trained) is sbx.SAC and trained._n_updates > 0
+
+    # resume through the CLI: the backend comes from run.json, the plays continue without repeats
+    # (17 plays: an update at 80 actions)
+    assert main(["--log-level", "WARNING", "train", "--resume", "--run-dir", str(run), "--plays", "17",
+                 "--no-progress"]) == 0
+    played = rows(run / "plays.csv")
+    assert [int(r["play"]) for r in played] == list(range(1, 18))
+    assert int(played[-1]["timesteps"]) == 85
+    assert json.loads((ckpt / "state.json").read_text())["plays"] == 17
+    assert buffer_size(run) == pre + 85  # the resumed run went on filling the saved buffer
+    assert (run / "logs" / "segment_1" / "progress.csv").exists()
+    resumed = load_policy(ckpt / "model.zip")  # finds run.json two folders up
+    assert type(resumed) is sbx.SAC and resumed._n_updates > trained._n_updates
+
+    capsys.readouterr()
+    assert main(["--log-level", "WARNING", "eval", str(run), "--episodes", "1"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["episodes"] == 1 and summary["policy"] == "SAC" and summary["deterministic"] is True
+    assert main(["--log-level", "WARNING", "eval", str(run), "--episodes", "1"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == summary  # deterministic
+
+
+def test_sbx_td3_run_buffer_eval(tmp_path: Path, small_buffer: tuple[Path, int],
+                                 capsys: pytest.CaptureFixture[str]) -> None:
+    import sbx
+
+    from agent.evaluate import load_policy
+    from agent.train import train
+
+    buf, pre = small_buffer
+    run = tmp_path / "sbx_td3"
+    assert train(sbx_config(run, "td3", plays=6, buffer=buf))["plays"] == 6
+    assert buffer_size(run) == pre + 30
+    assert len(rows(run / "plays.csv")) == 6
+    assert {p.name for p in (run / "checkpoint").iterdir()} == {"model.zip", "replay_buffer.pkl", "state.json"}
+    model = load_policy(run)
+    assert type(model) is sbx.TD3 and model._n_updates == 10  # one update of 10 steps after 20 actions
+    progress = rows(run / "logs" / "segment_0" / "progress.csv")
+    assert any(r.get("train/actor_loss") for r in progress)
+    capsys.readouterr()
+    assert main(["--log-level", "WARNING", "eval", str(run), "--episodes", "1"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["episodes"] == 1 and summary["policy"] == "TD3"

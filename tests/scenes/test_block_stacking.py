@@ -1,5 +1,6 @@
 """The block_stacking scene in-process: act's info, clipping, bad input, drops that rest, a 10-block tower,
-seeded reproducibility, health and screenshots. Real pybullet, real OMPL."""
+the stack measure (source, off-field, piles), seeded reproducibility, health and screenshots. Real pybullet,
+real OMPL."""
 
 from __future__ import annotations
 
@@ -11,7 +12,6 @@ import pytest
 from pydantic import ValidationError
 
 from services.sim import world
-from services.sim.ur10 import solve_ik
 from services.worker.scenes import BUILTIN_SCENES, load_scene_class
 from services.worker.scenes.base import NoArgs
 from services.worker.scenes.block_stacking import (
@@ -23,25 +23,7 @@ from services.worker.scenes.block_stacking import (
     ResetArgs,
     ScreenshotArgs,
 )
-
-DOWN = np.diag([1.0, -1.0, -1.0])  # TCP z pointing down
-STARTS = ([0, -1.0, 1.5, -2.0, -1.57, 0], [0, -0.5, 1.0, -2.0, -1.57, 0], [0.5, -1.3, 1.9, -2.2, -1.57, 0])
-
-
-def joints_at(x: float, y: float, z: float, rotation: np.ndarray = DOWN) -> np.ndarray:
-    """Joints putting the TCP at (x, y, z) with ``rotation``, within the action ranges (seeded restarts)."""
-    rng = np.random.default_rng(0)
-    starts = [*STARTS, *(rng.uniform(-1, 1, 6) * ACTION_SPAN for _ in range(30))]
-    for q0 in starts:
-        q, residual = solve_ik((x, y, z), rotation, q0, lower=-ACTION_SPAN, upper=ACTION_SPAN)
-        if residual < 1e-5:
-            return q
-    raise AssertionError(f"no IK solution for {(x, y, z)}")
-
-
-def action_at(x: float, y: float, z: float) -> list[float]:
-    """The action (normalised joints) putting the TCP, pointing down, at (x, y, z)."""
-    return (joints_at(x, y, z) / ACTION_SPAN).tolist()
+from tests.support.poses import SOURCE_ACTION, action_at, joints_at
 
 
 @pytest.fixture()
@@ -62,12 +44,15 @@ def test_act_info_fields(scene: BlockStackingScene) -> None:
     info = scene.act(ActArgs(action=action_at(-0.7, 0.0, 0.06)))
     for key in ("height_field", "tower_height_before", "tower_height_after", "tower_tip", "tcp_pose",
                 "tcp_tip_distance", "tcp_block_distance", "tcp_block_angle", "stuck", "collapsed", "grew",
-                "block_count", "collision", "reachable", "clipped", "time_s"):
+                "height_grew", "stack_blocks_before", "stack_blocks_after", "block_count", "collision",
+                "reachable", "clipped", "time_s"):
         assert key in info, key
     assert info["collision"] == "none" and info["reachable"] and info["dropped"]
     assert np.asarray(info["height_field"]).shape == (12, 12)
     assert np.asarray(info["height_field"]).max() == pytest.approx(0.08, abs=3e-3)
-    assert info["block_count"] == 1 and not info["stuck"] and not info["grew"] and not info["clipped"]
+    assert info["block_count"] == 1 and not info["stuck"] and not info["clipped"]
+    # the first block on an empty field is growth: a 1-block stack
+    assert info["grew"] and info["height_grew"] and info["stack_blocks_before"] == 0 and info["stack_blocks"] == 1
     assert info["tower_height_after"] == pytest.approx(0.08, abs=3e-3)
     assert info["tcp_block_distance"] == pytest.approx(0.02, abs=5e-3)  # dropped from 2 cm: lands 2 cm lower
     assert info["tcp_block_angle"] < 0.05
@@ -78,7 +63,8 @@ def test_act_info_fields(scene: BlockStackingScene) -> None:
 def test_block_dropped_flat_from_2cm_rests_on_another(scene: BlockStackingScene) -> None:
     first = scene.act(ActArgs(action=action_at(-0.7, 0.1, 0.04 + 0.02)))
     second = scene.act(ActArgs(action=action_at(-0.7, 0.1, 0.12 + 0.02)))
-    assert first["block_count"] == second["block_count"] == 2 - 0 or second["block_count"] == 2
+    assert first["block_count"] == 1 and second["block_count"] == 2
+    assert first["stack_blocks"] == 1 and second["stack_blocks"] == 2
     assert second["grew"] and not second["collapsed"] and not second["stuck"]
     assert second["tower_height_after"] == pytest.approx(0.16, abs=3e-3)
     poses = scene.state(NoArgs())["blocks"]
@@ -96,7 +82,9 @@ def test_ten_block_tower_stands(scene: BlockStackingScene) -> None:
     poses = world.body_poses(c, scene.blocks)
     assert rest.rested
     assert np.abs(poses[:, 0] + 0.7).max() < 0.005 and np.abs(poses[:, 1]).max() < 0.005
-    assert scene.state(NoArgs())["tower_height"] == pytest.approx(0.8, abs=5e-3)
+    state = scene.state(NoArgs())
+    assert state["tower_height"] == pytest.approx(0.8, abs=5e-3)
+    assert state["stack_blocks"] == 10 and state["stack_levels"] == list(range(1, 11))
 
 
 def test_collision_classes_through_act(scene: BlockStackingScene) -> None:
@@ -217,7 +205,8 @@ def test_ten_drops_build_a_standing_tower(scene: BlockStackingScene) -> None:
         info = scene.act(ActArgs(action=action_at(-0.75, -0.05, 0.08 * k + 0.04 + 0.02)))
         assert info["dropped"] and not info["stuck"] and not info["collapsed"], (k, info["collision_hits"])
         grew += info["grew"]
-    assert grew == 9  # the first block lands on the table
+    assert grew == 10  # the first block on the empty field is growth too
+    assert info["stack_blocks"] == 10
     assert info["tower_height_after"] == pytest.approx(0.8, abs=5e-3) and info["block_count"] == 10
     assert np.asarray(info["height_field"]).max() == pytest.approx(0.8, abs=5e-3)
 
@@ -238,3 +227,99 @@ def test_closed_form_fall_lands_the_same_block(tmp_path) -> None:
         assert info["block_pose"]["position"][2] == pytest.approx(0.04, abs=2e-3)  # flat on the table
         assert info["tcp_block_angle"] < 0.05
     assert np.allclose(on["block_pose"]["position"], off["block_pose"]["position"], atol=3e-3)
+
+
+# ---------------------------------------------------------------- the stack measure
+def _place(scene: BlockStackingScene, xyz: tuple[float, float, float]) -> None:
+    scene.blocks.append(world.create_block(scene.client, scene.block_spec, xyz))
+
+
+def test_drops_on_the_source_are_no_tower(scene: BlockStackingScene) -> None:
+    for _ in range(2):
+        info = scene.act(ActArgs(action=SOURCE_ACTION))
+        assert info["dropped"] and not info["stuck"]
+        assert info["block_pose"]["position"][2] > 0.25  # it rests on the 0.27 m source
+        assert info["stack_blocks"] == 0 and info["tower_height"] == 0.0
+        assert not info["grew"] and not info["height_grew"]
+        assert np.asarray(info["height_field"]).max() == 0.0
+        assert info["tower_tip"] == [-0.7, 0.0, 0.0]  # the tip stays on the field
+
+
+def test_drops_on_the_source_and_off_the_field_leave_the_stack_unchanged(scene: BlockStackingScene) -> None:
+    scene.act(ActArgs(action=action_at(-0.7, 0.1, 0.06)))
+    two = scene.act(ActArgs(action=action_at(-0.7, 0.1, 0.14)))
+    assert two["stack_blocks"] == 2
+    for action in (SOURCE_ACTION, action_at(-0.7, 0.72, 0.06), action_at(-0.7, 0.72, 0.14)):
+        info = scene.act(ActArgs(action=action))
+        assert info["dropped"] and not info["stuck"], info["collision_hits"]
+        assert info["stack_blocks_before"] == info["stack_blocks"] == 2
+        assert info["tower_height"] == pytest.approx(two["tower_height"], abs=1e-3)
+        assert info["tower_tip"] == pytest.approx(two["tower_tip"], abs=1e-3)
+        assert not info["grew"] and not info["height_grew"] and not info["collapsed"]
+    state = scene.state(NoArgs())
+    assert state["block_count"] == 5 and state["stack_levels"] == [1, 2, 0, 0, 0]  # off the field: no level
+
+
+def test_a_pile_two_layers_high_is_a_two_block_stack(scene: BlockStackingScene) -> None:
+    h = scene.block_spec.size[2]
+    for x in (-0.82, -0.70, -0.58):  # three blocks side by side, 0 mm apart
+        _place(scene, (x, 0.0, h / 2 + 1e-4))
+    for x in (-0.76, -0.64):  # two across the joints
+        _place(scene, (x, 0.0, 1.5 * h + 2e-4))
+    world.step_until_rest(scene.client, scene.blocks, max_steps=240 * 3)
+    state = scene.state(NoArgs())
+    assert state["block_count"] == 5
+    assert state["stack_blocks"] == 2 and sorted(state["stack_levels"]) == [1, 1, 1, 2, 2]
+    assert state["tower_height"] == pytest.approx(2 * h, abs=3e-3)
+
+
+def test_blocks_on_the_source_and_beside_a_tower_count_for_nothing(scene: BlockStackingScene) -> None:
+    h = scene.block_spec.size[2]
+    top = scene.cell.source_center[2] + scene.cell.source_size[2] / 2
+    sx, sy = scene.cell.source_center[:2]
+    for k in range(3):  # a 3-block stack standing on the source
+        _place(scene, (sx, sy, top + h * (k + 0.5) + 1e-4))
+    _place(scene, (-0.7, 0.0, h / 2 + 1e-4))
+    _place(scene, (-0.7 + 0.121, 0.0, h / 2 + 1e-4))  # beside it, touching its side: no layer above it
+    world.step_until_rest(scene.client, scene.blocks, max_steps=240 * 3)
+    state = scene.state(NoArgs())
+    assert state["stack_levels"] == [0, 0, 0, 1, 1]
+    assert state["stack_blocks"] == 1 and state["tower_height"] == pytest.approx(h, abs=3e-3)
+
+
+def test_block_angle_respects_the_square_blocks_symmetry(scene: BlockStackingScene, monkeypatch) -> None:
+    """A block released turned 90 deg about its vertical axis occupies the same volume: angle ~0, not 90 deg.
+    Turned 90 deg + 0.05 rad (it still fits between the open fingers) it is 0.05 rad off."""
+    from services.worker.scenes import block_stacking as mod
+
+    create = world.create_block
+    turn: list[float] = [math.pi / 2]
+
+    def turned(client, spec, position, quaternion=(0.0, 0.0, 0.0, 1.0)):
+        q = p.multiplyTransforms((0, 0, 0), quaternion, (0, 0, 0), p.getQuaternionFromEuler((0, 0, turn[0])))[1]
+        return create(client, spec, position, q)
+
+    monkeypatch.setattr(mod.world, "create_block", turned)
+    quarter = scene.act(ActArgs(action=action_at(-0.7, 0.0, 0.06)))
+    turn[0] = math.pi / 2 + 0.05
+    skewed = scene.act(ActArgs(action=action_at(-0.7, 0.25, 0.06)))
+    assert quarter["dropped"] and skewed["dropped"]
+    tcp_q = np.asarray(quarter["tcp_pose"]["quaternion"])
+    assert mod.quat_angle(tcp_q, np.asarray(quarter["block_pose"]["quaternion"])) == pytest.approx(math.pi / 2,
+                                                                                                 abs=0.03)
+    assert quarter["tcp_block_angle"] < 0.03
+    assert skewed["tcp_block_angle"] == pytest.approx(0.05, abs=0.02)
+
+
+def test_box_symmetries() -> None:
+    from services.worker.scenes.block_stacking import box_symmetries, symmetric_angle
+
+    assert len(box_symmetries((0.12, 0.12, 0.08))) == 8
+    assert len(box_symmetries((0.1, 0.2, 0.3))) == 4
+    assert len(box_symmetries((0.1, 0.1, 0.1))) == 24
+    sym = box_symmetries((0.12, 0.12, 0.08))
+    ref = np.array(p.getQuaternionFromEuler((0.3, -0.2, 1.0)))
+    for euler, expected in (((0, 0, math.pi / 2), 0.0), ((math.pi, 0, 0), 0.0), ((0, 0, 0.2), 0.2),
+                            ((math.pi / 2, 0, 0), math.pi / 2), ((0, 0, math.pi / 2 + 0.1), 0.1)):
+        box = p.multiplyTransforms((0, 0, 0), ref.tolist(), (0, 0, 0), p.getQuaternionFromEuler(euler))[1]
+        assert symmetric_angle(ref, np.asarray(box), sym) == pytest.approx(expected, abs=1e-6), euler

@@ -13,8 +13,12 @@ One ``act`` answers one action: 6 joint angles normalised to [-1, 1] (axes 1-2 s
    static bodies in that world (:mod:`services.sim.arm_bodies`). With ``analytic_fall`` the free fall is
    computed in closed form (:mod:`services.sim.drop`; off by default: it saves nothing here). A block still
    touching the robot at rest is ``stuck``; it goes home with the gripper and leaves the world.
-4. The reply: 12 x 12 height field, tower height before/after, tower tip, TCP pose, TCP-tip distance,
-   TCP-block distance and quaternion angle, stuck, collapsed, grew, block count, collision class, timings.
+4. The reply: 12 x 12 height field, the stack measure before/after (blocks in the tallest connected stack on
+   the play field, :mod:`services.sim.stacks`) and the tower height (top of the highest block of a stack on the
+   field), the tip (top of the tallest stack), TCP pose, TCP-tip distance, TCP-block distance and angle (up to
+   the block's symmetry: a 12 x 12 x 8 cm block looks the same turned 90 deg about its vertical axis), stuck,
+   collapsed and grew (by the stack; ``height_grew`` by the height), block count, collision class, timings.
+   Blocks off the field, on the block source or resting only on such blocks count for nothing.
 
 The scene runs in-process too: ``BlockStackingScene(BlockStackingConfig(), session_dir)`` then
 ``scene.act(ActArgs(action=[...]))``. Reward is the client's business.
@@ -40,6 +44,7 @@ from services.sim.cell import Cell, CellSpec
 from services.sim.drop import fall_until_near
 from services.sim.heightfield import PlayField, height_field
 from services.sim.render import Camera, render_rgb, save_png
+from services.sim.stacks import StackMeasure, measure_stacks
 from services.sim.ur10 import quat_from_matrix
 from services.worker.scenes.base import NoArgs, Scene, SceneConfig, command
 
@@ -108,6 +113,35 @@ def quat_angle(q1: np.ndarray, q2: np.ndarray) -> float:
     return 2.0 * math.acos(min(1.0, d))
 
 
+def box_symmetries(size: tuple[float, ...], tol: float = 1e-9) -> np.ndarray:
+    """``rotations : (k, 3, 3)``, the proper rotations that map a box of ``size : (3,)`` onto itself (in its
+    own frame): 4 for three different sides, 8 for a square block (90 deg turns about the odd axis and
+    half-turn flips), 24 for a cube."""
+    import itertools
+
+    out = []
+    for perm in itertools.permutations(range(3)):
+        if any(abs(size[perm[i]] - size[i]) > tol for i in range(3)):
+            continue
+        for signs in itertools.product((1.0, -1.0), repeat=3):
+            r = np.zeros((3, 3))
+            for i in range(3):
+                r[i, perm[i]] = signs[i]
+            if np.linalg.det(r) > 0:
+                out.append(r)
+    return np.stack(out)
+
+
+def symmetric_angle(q_ref: np.ndarray, q_box: np.ndarray, symmetries: np.ndarray) -> float:
+    """Smallest rotation angle (rad) between the frame ``q_ref : (4,)`` and any frame in which a box at
+    ``q_box : (4,)`` looks the same (``symmetries : (k, 3, 3)`` from :func:`box_symmetries`)."""
+    r_ref = np.asarray(p.getMatrixFromQuaternion(q_ref.tolist())).reshape(3, 3)
+    r_box = np.asarray(p.getMatrixFromQuaternion(q_box.tolist())).reshape(3, 3)
+    rel = r_ref.T @ r_box  # the box in the reference frame
+    cos = (np.einsum("ij,kji->k", rel, symmetries) - 1.0) / 2.0  # trace(rel @ s) per symmetry s
+    return float(math.acos(min(1.0, max(-1.0, float(cos.max())))))
+
+
 class BlockStackingScene(Scene):
     name = "block_stacking"
     description = "Case study A: a UR10 on a table drops 12 x 12 x 8 cm blocks; one act = P1, P2, drop, measure."
@@ -122,6 +156,7 @@ class BlockStackingScene(Scene):
         self.cell_spec = CellSpec()
         self.cell = Cell(self.cell_spec, payload=config.block_size)
         self.field = PlayField(center_xy=config.field_center, size_xy=config.field_size, cells=config.field_cells)
+        self.symmetries = box_symmetries(config.block_size)
         self.client = -1
         self.seed = 0
         self.actions = 0
@@ -155,6 +190,7 @@ class BlockStackingScene(Scene):
         # the arm as static bodies: kinematic in this world, and cheap to step (see services.sim.arm_bodies)
         self.arm = ArmBodies(c, lateral_friction=self.cfg.friction, restitution=self.cfg.restitution)
         self.blocks: list[int] = []
+        self._last_stacks: tuple[tuple[int, ...], StackMeasure] | None = None
         self._robot_to(s.home, s.grip_open)
         self.cell.clear_dynamic()
 
@@ -172,7 +208,7 @@ class BlockStackingScene(Scene):
         self.seed = args.seed if args.seed is not None else int(np.random.default_rng().integers(2**31))
         self.actions = 0
         self._build_world()
-        return self._measure(None)
+        return self._measure(self._stacks())
 
     @command(ActArgs)
     def act(self, args: ActArgs) -> dict[str, Any]:
@@ -185,17 +221,17 @@ class BlockStackingScene(Scene):
         a = np.clip(raw, -1.0, 1.0)
         q = a * ACTION_SPAN
         self.actions += 1
-        before = self._tower()
+        before = self._stacks_before()
         info: dict[str, Any] = {
             "action": a.tolist(), "clipped": bool(np.any(a != raw)), "joints": q.tolist(),
             "collision": "none", "collision_hits": [], "reachable": False, "dropped": False,
-            "stuck": False, "collapsed": False, "grew": False,
-            "tower_height_before": before[0],
+            "stuck": False, "collapsed": False, "grew": False, "height_grew": False,
+            "tower_height_before": before.height, "stack_blocks_before": before.blocks,
         }
         tcp = self.cell.tcp_pose(q)
         tcp_pos, tcp_quat = tcp[:3, 3].copy(), quat_from_matrix(tcp[:3, :3])
         info["tcp_pose"] = {"position": tcp_pos.tolist(), "quaternion": tcp_quat.tolist()}
-        info["tcp_tip_distance"] = float(np.linalg.norm(tcp_pos - before[1]))
+        info["tcp_tip_distance"] = float(np.linalg.norm(tcp_pos - before.tip))
         check = self.cell.check(q)
         t1 = time.perf_counter()
         info["collision"], info["collision_hits"] = check.cls, list(check.hits)
@@ -212,16 +248,19 @@ class BlockStackingScene(Scene):
             block_pose, physics, stuck = self._drop(q, tcp_pos, tcp_quat)
             info["dropped"], info["stuck"] = True, stuck
         t3 = time.perf_counter()
-        out = self._measure(before[0])
+        after = self._stacks()
+        out = self._measure(after)
         if block_pose is not None:
             info["tcp_block_distance"] = float(np.linalg.norm(block_pose[:3] - tcp_pos))
-            info["tcp_block_angle"] = quat_angle(block_pose[3:], tcp_quat)
+            info["tcp_block_angle"] = symmetric_angle(tcp_quat, block_pose[3:], self.symmetries)
             info["block_pose"] = {"position": block_pose[:3].tolist(), "quaternion": block_pose[3:].tolist()}
-            info["grew"] = bool(not info["stuck"] and out["tower_height"] > before[0] + 0.01 and self._on_block())
+            landed = not info["stuck"] and self.blocks[-1] in after.levels  # the new block is in a field stack
+            info["grew"] = bool(landed and after.blocks > before.blocks)
+            info["height_grew"] = bool(landed and after.height > before.height + 0.01)
         else:
             info["tcp_block_distance"], info["tcp_block_angle"], info["block_pose"] = None, None, None
-        info["collapsed"] = bool(out["tower_height"] < before[0] - 0.5 * min(self.block_spec.size))
-        info["tcp_tip_distance_after"] = float(np.linalg.norm(tcp_pos - np.asarray(out["tower_tip"])))
+        info["collapsed"] = bool(after.blocks < before.blocks)
+        info["tcp_tip_distance_after"] = float(np.linalg.norm(tcp_pos - after.tip))
         info["physics"] = physics
         t4 = time.perf_counter()
         info["time_s"] = {"check": t1 - t0, "planning": t2 - t1, "physics": t3 - t2, "measure": t4 - t3,
@@ -251,8 +290,10 @@ class BlockStackingScene(Scene):
 
     @command(NoArgs)
     def state(self, args: NoArgs) -> dict[str, Any]:
-        """Block poses, height field, tower height and tip; the cell's geometry."""
-        out = self._measure(None)
+        """Block poses, height field, stack measure, tower height and tip; the cell's geometry."""
+        stacks = self._stacks()
+        out = self._measure(stacks)
+        out["stack_levels"] = [stacks.levels.get(b, 0) for b in self.blocks]
         out["blocks"] = world.body_poses(self.client, self.blocks)
         out["home"] = list(self.cell_spec.home)
         out["field"] = {"center_xy": self.field.center_xy, "size_xy": self.field.size_xy, "cells": self.field.cells}
@@ -326,32 +367,27 @@ class BlockStackingScene(Scene):
         return pose, physics, stuck
 
     # ------------------------------------------------------------------ measurement
-    def _tower(self) -> tuple[float, np.ndarray]:
-        """Tower height (top of the highest block above the table top, 0 without blocks) and its tip
-        ``(3,)``: the top centre of the highest block, or the play field centre on the table."""
-        best, tip = 0.0, np.array([*self.field.center_xy, 0.0])
-        for body in self.blocks:
-            lo, hi = p.getAABB(body, physicsClientId=self.client)
-            if hi[2] > best and lo[2] > -0.05:
-                pos, _ = p.getBasePositionAndOrientation(body, physicsClientId=self.client)
-                best, tip = float(hi[2]), np.array([pos[0], pos[1], hi[2]])
-        return best, tip
+    def _stacks(self) -> StackMeasure:
+        """The stack measure of the world now (blocks on the play field only; see :mod:`services.sim.stacks`).
+        Remembered for the next act's "before": nothing moves between two acts."""
+        m = measure_stacks(self.client, self.blocks, self.table, self.field)
+        self._last_stacks = (tuple(self.blocks), m)
+        return m
 
-    def _on_block(self) -> bool:
-        """Whether the last dropped block rests on another block and not on the table."""
-        if not self.blocks:
-            return False
-        body = self.blocks[-1]
-        others = {pt[2] for pt in p.getContactPoints(bodyA=body, physicsClientId=self.client)}
-        return self.table not in others and bool(others & set(self.blocks[:-1]))
+    def _stacks_before(self) -> StackMeasure:
+        last = self._last_stacks
+        if last is not None and last[0] == tuple(self.blocks):
+            return last[1]
+        return self._stacks()
 
-    def _measure(self, height_before: float | None) -> dict[str, Any]:
-        h, tip = self._tower()
+    def _measure(self, stacks: StackMeasure) -> dict[str, Any]:
         return {
             "height_field": height_field(self.client, self.field, ignore=self.arm.ids),
-            "tower_height": h,
-            "tower_height_after": h,
-            "tower_tip": tip.tolist(),
+            "stack_blocks": stacks.blocks,
+            "stack_blocks_after": stacks.blocks,
+            "tower_height": stacks.height,
+            "tower_height_after": stacks.height,
+            "tower_tip": stacks.tip.tolist(),
             "block_count": len(self.blocks),
         }
 

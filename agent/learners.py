@@ -1,0 +1,68 @@
+"""The learner backends: which off-policy algorithms each offers and the classes that implement them.
+
+* ``sb3`` -- stable-baselines3 (PyTorch): SAC and TD3, the paper's algorithms. The default.
+* ``sbx`` -- sbx-rl (JAX, jit-compiled updates; SB3's API, replay buffer, logger, callbacks and ``learn``
+  loop): SAC and TD3 as drop-ins, and TQC and CrossQ, which the paper did not have.
+
+Both backends save ``model.zip`` / ``replay_buffer.pkl`` through SB3's code, so a run folder looks the same;
+``run.json`` records the backend so that evaluation and resume load the right class. JAX is imported only
+when an sbx learner is asked for.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any, Literal
+
+if TYPE_CHECKING:  # the CLI builds its parser from this table without importing torch or jax
+    from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+Backend = Literal["sb3", "sbx"]
+BACKENDS: tuple[str, ...] = ("sb3", "sbx")
+#: the algorithms each backend offers, in the order the CLI lists them
+ALGOS_OF: dict[str, tuple[str, ...]] = {"sb3": ("sac", "td3"), "sbx": ("sac", "td3", "tqc", "crossq")}
+ALL_ALGOS: tuple[str, ...] = ("sac", "td3", "tqc", "crossq")
+
+
+def check(backend: str, algo: str) -> None:
+    """Raise ``ValueError`` naming what was expected when ``backend`` does not offer ``algo``."""
+    if backend not in ALGOS_OF:
+        raise ValueError(f"expected backend one of {', '.join(BACKENDS)}, got {backend!r}")
+    if algo not in ALGOS_OF[backend]:
+        offered = [b for b, algos in ALGOS_OF.items() if algo in algos]
+        hint = f" ({algo!r} is offered by backend {', '.join(offered)})" if offered else ""
+        raise ValueError(
+            f"expected algo one of {', '.join(ALGOS_OF[backend])} for backend {backend!r}, got {algo!r}{hint}"
+        )
+
+
+def algo_class(backend: str, algo: str) -> Any:
+    """The class of ``algo`` in ``backend``, an ``OffPolicyAlgorithm`` (its ``load`` reads a saved ``model.zip``).
+
+    Typed ``Any``: the constructors differ (policy_delay, top_quantiles_to_drop_per_net, no tau for CrossQ)."""
+    check(backend, algo)
+    if backend == "sb3":
+        from stable_baselines3 import SAC, TD3
+
+        return {"sac": SAC, "td3": TD3}[algo]
+    import sbx
+
+    classes: dict[str, type[OffPolicyAlgorithm]] = {
+        "sac": sbx.SAC,
+        "td3": sbx.TD3,
+        "tqc": sbx.TQC,
+        "crossq": sbx.CrossQ,
+    }
+    return classes[algo]
+
+
+def relu(backend: str) -> Any:
+    """ReLU as the backend's policies take it: a torch module class (sb3) or a jax function (sbx)."""
+    if backend == "sb3":
+        import torch
+
+        return torch.nn.ReLU
+    import flax.linen as nn
+
+    fn: Callable[..., Any] = nn.relu
+    return fn
