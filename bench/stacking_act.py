@@ -31,10 +31,16 @@ PARTS = ("check", "planning", "physics", "measure", "total")
 
 
 def drop_actions(n: int, rng: np.random.Generator) -> list[list[float]]:
+    """``n`` actions whose TCP points straight down at random spots over the scene's play field (its default
+    ``field_center`` and ``field_size``: 0.96 m x 0.96 m around (-0.70, 0.0) on the table, z = 0) and 0.1-0.8 m
+    above the table, found by IK within the action ranges; spots the arm cannot reach that way are skipped."""
+    cfg = BlockStackingConfig()
+    (cx, cy), (sx, sy) = cfg.field_center, cfg.field_size
     out: list[list[float]] = []
     starts = [np.array([0, -1.0, 1.5, -2.0, -1.57, 0]), np.array([0, -0.5, 1.0, -2.0, -1.57, 0])]
     while len(out) < n:
-        x, y, z = rng.uniform(-1.05, -0.35), rng.uniform(-0.4, 0.4), rng.uniform(0.1, 0.8)
+        x, y = rng.uniform(cx - sx / 2, cx + sx / 2), rng.uniform(cy - sy / 2, cy + sy / 2)
+        z = rng.uniform(0.1, 0.8)
         for q0 in [*starts, rng.uniform(-1, 1, 6) * ACTION_SPAN]:
             q, res = solve_ik((x, y, z), DOWN, q0, lower=-ACTION_SPAN, upper=ACTION_SPAN)
             if res < 1e-5:

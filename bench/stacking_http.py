@@ -1,124 +1,188 @@
 """Benchmark: one block_stacking action through HTTP (a real instance manager and worker process), against
-the time the scene itself spent; the difference is the HTTP + IPC share.
+the time the scene itself spent; the difference is the HTTP + IPC share of the action.
 
-Two managers in the same run, their episodes interleaved so that both see the same load on the box: the
-default one (the call route answered by ``instance_manager.api.fast_call``) and one with
-``DEEPBUILDER_MANAGER_FAST_CALL=false`` (FastAPI's router, as before).
+The client is the agent's own ``HttpBackend`` (``agent/envs/backends.py``: httpx, keep-alive, the generation
+on every call), timed around ``call("act", ...)``. Two action mixes, episodes of 20 actions with a reset
+between them:
 
-    .venv/bin/python bench/stacking_http.py [--episodes 10]
+- uniform random actions in [-1, 1]^6, what random pre-collection sends (most collide at P1 and end
+  there), with the P1-collided ones also on their own,
+- drops: actions whose TCP points straight down above the play field, found by IK
+  (``stacking_act.drop_actions``); every one is planned and dropped.
+
+Shares: of the mean (mean overhead / mean round trip), of the p50 action (p50 overhead / p50 round trip),
+and the median of each action's own share.
+
+``--fixed-cost N`` then times N repeats of one P1-collided action (it changes nothing in the world: a
+constant reply) with several clients on the same manager, interleaved: the fixed cost of a collision.
+``--compare-router`` adds a second manager with ``DEEPBUILDER_MANAGER_FAST_CALL=false`` (FastAPI's router),
+its episodes interleaved with the default one's.
+
+    .venv/bin/python bench/stacking_http.py [--episodes 10] [--fixed-cost 400] [--compare-router]
 """
 
 from __future__ import annotations
 
 import argparse
+import http.client
 import os
-import signal
-import socket
-import subprocess
+import statistics
 import sys
-import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import httpx
 import numpy as np
+import orjson
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from manager_common import TOKEN, BenchManager
 from stacking_act import drop_actions  # a sibling script: run these as `python bench/<name>.py`
 
-from services.process import set_parent_death_signal
-
-ROOT = Path(__file__).resolve().parents[1]
+from agent.envs.backends import HttpBackend
 
 
-def _die_with_parent() -> None:
-    """In the child before exec: SIGTERM when this process dies, so that a killed run leaves no manager
-    (the manager then ends its workers)."""
-    set_parent_death_signal(signal.SIGTERM)
-
-
-def start_manager(data: Path, **settings: str) -> tuple[subprocess.Popen[bytes], str]:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = int(s.getsockname()[1])
-    env = {**os.environ, "PYTHONPATH": str(ROOT), "DEEPBUILDER_MANAGER_PORT": str(port),
-           "DEEPBUILDER_MANAGER_DATA_DIR": str(data), "DEEPBUILDER_LOG_LEVEL": "WARNING",
-           **{f"DEEPBUILDER_MANAGER_{k.upper()}": v for k, v in settings.items()}}
-    log = open(data / "manager.log", "ab")  # noqa: SIM115 - lives as long as the process
-    proc = subprocess.Popen([sys.executable, "-m", "instance_manager"], cwd=ROOT, env=env, stdout=log, stderr=log,
-                            start_new_session=True, preexec_fn=_die_with_parent)
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(url + "/healthz").status_code == 200:
-                return proc, url
-        except httpx.TransportError:
-            time.sleep(0.1)
-    raise RuntimeError("manager did not start: " + (data / "manager.log").read_text()[-2000:])
-
-
-def run(client: httpx.Client, inst: str, episodes: list[list[list[float]]], seed: int) -> tuple[np.ndarray, list]:
+def run(backend: HttpBackend, episodes: list[list[list[float]]], seed: int) -> tuple[list[float], list[dict]]:
     rtt, infos = [], []
     for e, actions in enumerate(episodes):
-        client.post(f"/instances/{inst}/call", json={"command": "reset", "args": {"seed": seed + e}})
+        backend.call("reset", {"seed": seed + e})
         for a in actions:
             t0 = time.perf_counter()
-            r = client.post(f"/instances/{inst}/call", json={"command": "act", "args": {"action": a}})
+            info = backend.call("act", {"action": a})
             rtt.append(time.perf_counter() - t0)
-            infos.append(r.json()["content"])
-    return np.array(rtt) * 1e3, infos
+            infos.append(info)
+    return rtt, infos
 
 
-def report(name: str, rtt: np.ndarray, infos: list[dict]) -> list[str]:
+def report(name: str, rtt_s: list[float], infos: list[dict]) -> list[str]:
+    rtt = np.array(rtt_s) * 1e3
     scene = np.array([i["time_s"]["total"] for i in infos]) * 1e3
     over = rtt - scene
-    return [f"### {name}: {len(rtt)} actions",
-            "| ms | p50 | p90 | mean |", "|---|---|---|---|",
-            f"| HTTP round trip | {np.median(rtt):.2f} | {np.percentile(rtt, 90):.2f} | {rtt.mean():.2f} |",
-            f"| inside the scene | {np.median(scene):.2f} | {np.percentile(scene, 90):.2f} | {scene.mean():.2f} |",
-            f"| HTTP + IPC overhead | {np.median(over):.2f} | {np.percentile(over, 90):.2f} | {over.mean():.2f} |",
-            f"HTTP share of the mean round trip: {over.mean() / rtt.mean() * 100:.1f}%; of the p50 action: "
-            f"{np.median(over) / np.median(rtt) * 100:.1f}%", ""]
+    collided = np.array([i["collision"] != "none" for i in infos])
+    lines = [f"### {name}: {len(rtt)} actions ({collided.sum()} collided at P1)",
+             "| ms | p50 | p90 | mean |", "|---|---|---|---|",
+             f"| HTTP round trip | {np.median(rtt):.2f} | {np.percentile(rtt, 90):.2f} | {rtt.mean():.2f} |",
+             f"| inside the scene | {np.median(scene):.2f} | {np.percentile(scene, 90):.2f} | {scene.mean():.2f} |",
+             f"| HTTP + IPC overhead | {np.median(over):.2f} | {np.percentile(over, 90):.2f} | {over.mean():.2f} |"]
+    if 0 < collided.sum() < len(rtt):
+        c = over[collided]
+        lines.append(f"| overhead, P1-collided actions only | {np.median(c):.2f} | {np.percentile(c, 90):.2f} | "
+                     f"{c.mean():.2f} |")
+    lines += [f"HTTP share: of the mean {over.mean() / rtt.mean() * 100:.1f}%; of the p50 action "
+              f"{np.median(over) / np.median(rtt) * 100:.1f}%; median of the per-action shares "
+              f"{np.median(over / rtt) * 100:.1f}%", ""]
+    return lines
 
 
-MANAGERS = {"fast call path (default)": {}, "FastAPI router (fast_call=false, before)": {"fast_call": "false"}}
+def fixed_cost(m: BenchManager, backend: HttpBackend, n: int, seed: int) -> list[str]:
+    """Repeats of one P1-collided action through several clients on one manager, interleaved in rounds."""
+    rng = np.random.default_rng(seed)
+    backend.call("reset", {"seed": seed})
+    while True:
+        action = rng.uniform(-1, 1, 6).tolist()
+        if backend.call("act", {"action": action})["collision"] != "none":
+            break
+    path = f"/instances/{backend.instance_id}/call"
+    body = {"command": "act", "args": {"action": action}, "generation": backend.generation, "timeout_s": 60.0}
+    raw = orjson.dumps(body)
+    hx = httpx.Client(base_url=m.url, timeout=60)
+    hc = http.client.HTTPConnection("127.0.0.1", m.port, timeout=60)
+    scene: list[float] = []
+    reply_bytes: list[int] = []
+
+    def via_backend() -> None:
+        scene.append(backend.call("act", {"action": action})["time_s"]["total"])
+
+    def via_httpx_orjson() -> None:
+        r = hx.post(path, content=raw, headers={"content-type": "application/json"})
+        reply_bytes.append(len(r.content))
+        orjson.loads(r.content)
+
+    def via_http_client() -> None:
+        hc.request("POST", path, body=raw, headers={"content-type": "application/json"})  # one send()
+        orjson.loads(hc.getresponse().read())
+
+    ping = {"command": "_none", "args": {}}
+
+    def unknown_command() -> None:  # the manager answers 404 itself: no worker hop, a small reply
+        hx.post(path, json=ping)
+
+    clients: dict[str, Callable[[], Any]] = {
+        "HttpBackend (httpx, json=, resp.json())": via_backend,
+        "httpx, orjson body and decode": via_httpx_orjson,
+        "http.client, orjson (headers + body in one send)": via_http_client,
+        "httpx, unknown command (manager only, 404)": unknown_command,
+    }
+    times: dict[str, list[float]] = {k: [] for k in clients}
+    rounds = 4
+    for _ in range(rounds):
+        for name, fn in clients.items():
+            for _ in range(20):
+                fn()
+            for _ in range(max(1, n // rounds)):
+                t = time.perf_counter()
+                fn()
+                times[name].append(time.perf_counter() - t)
+    hx.close()
+    hc.close()
+    sc = statistics.median(scene) * 1e3
+    lines = [f"### fixed cost of a P1-collided act: {n} repeats per client, {rounds} interleaved rounds",
+             f"reply body {statistics.median(reply_bytes):.0f} bytes; scene time p50 {sc:.3f} ms",
+             "| client | round trip p50 ms | p50 minus scene ms | mean ms |", "|---|---|---|---|"]
+    for name, ts in times.items():
+        p50 = statistics.median(ts) * 1e3
+        minus = f"{p50 - sc:.3f}" if "unknown" not in name else "-"
+        lines.append(f"| {name} | {p50:.3f} | {minus} | {statistics.fmean(ts) * 1e3:.3f} |")
+    return [*lines, ""]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--episodes", type=int, default=10)
+    ap.add_argument("--episodes", type=int, default=10, help="random-action episodes (drops: half as many)")
+    ap.add_argument("--fixed-cost", type=int, default=400, help="repeats per client of one collided act (0: off)")
+    ap.add_argument("--compare-router", action="store_true", help="also FastAPI's router (fast_call=false)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     random_eps = [rng.uniform(-1, 1, (20, 6)).tolist() for _ in range(args.episodes)]
     drop_eps = [drop_actions(20, rng) for _ in range(max(1, args.episodes // 2))]
-    out = [f"command: {' '.join([Path(sys.executable).name, *sys.argv])}",
+    flags = " --compare-router" if args.compare_router else ""
+    out = [f"command: .venv/bin/python bench/stacking_http.py --episodes {args.episodes} "
+           f"--fixed-cost {args.fixed_cost} --seed {args.seed}{flags}",
            f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, {os.cpu_count()} CPUs, "
            f"load avg {os.getloadavg()[0]:.1f} at start", ""]
-    procs, clients, insts = [], {}, {}
+    managers = {"fast call path (default)": {}}
+    if args.compare_router:
+        managers["FastAPI router (fast_call=false)"] = {"fast_call": "false"}
+    started: dict[str, tuple[BenchManager, HttpBackend]] = {}
     try:
-        for name, settings in MANAGERS.items():
-            data = Path(tempfile.mkdtemp())
-            proc, url = start_manager(data, **settings)
-            procs.append(proc)
-            clients[name] = httpx.Client(base_url=url, timeout=60)
-            r = clients[name].post("/instances", json={"session": "bench", "scene": "block_stacking"})
-            insts[name] = r.json()["id"]
+        for name, settings in managers.items():
+            m = BenchManager(**settings)
+            backend = HttpBackend(manager_url=m.url, session="bench", scene="block_stacking", token=TOKEN)
+            started[name] = (m, backend)
+            backend.open()
         for label, eps, seed in (("uniform random actions", random_eps, args.seed),
                                  ("drops over the play field", drop_eps, args.seed + 1000)):
-            got: dict[str, tuple[list[float], list[dict]]] = {name: ([], []) for name in MANAGERS}
+            got: dict[str, tuple[list[float], list[dict]]] = {name: ([], []) for name in managers}
             for e, ep in enumerate(eps):  # interleaved: episode e on every manager before episode e + 1
-                for name in MANAGERS:
-                    rtt, infos = run(clients[name], insts[name], [ep], seed + e)
-                    got[name][0].extend(rtt.tolist())
+                for name in managers:
+                    rtt, infos = run(started[name][1], [ep], seed + e)
+                    got[name][0].extend(rtt)
                     got[name][1].extend(infos)
-            for name in MANAGERS:
-                out += report(f"{label}, {name}", np.array(got[name][0]), got[name][1])
+            for name in managers:
+                out += report(f"{label}, {name}", *got[name])
+        if args.fixed_cost:
+            m, backend = started["fast call path (default)"]
+            out += fixed_cost(m, backend, args.fixed_cost, args.seed + 2000)
+        out.append(f"load avg {os.getloadavg()[0]:.1f} at the end")
     finally:
-        for c in clients.values():
-            c.close()
-        for proc in procs:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(15)
+        for m, backend in started.values():
+            backend.close()
+            m.close()
     print("\n".join(out))
 
 
