@@ -169,7 +169,7 @@ def sbx_config(run_dir: Path, algo: str, plays: int, buffer: Path | None = None)
 
 
 @pytest.fixture(scope="module")
-def small_buffer(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
+def small_buffer(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Transitions]:
     """Two random plays of five drops through the real in-process scene, saved like ``deepbuilder precollect``."""
     from agent.precollect import collect_random
     from agent.vec import make_vec_env
@@ -180,13 +180,19 @@ def small_buffer(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, int]:
     finally:
         venv.close()
     path = data.save(tmp_path_factory.mktemp("sbx") / "random.npz")
-    return path, len(data)
+    return path, data
 
 
-def buffer_size(run: Path) -> int:
+def saved_buffer(run: Path, data: Transitions) -> int:
+    """The size of the run's saved replay buffer, after checking that it starts with the pre-collected ``data``."""
     from stable_baselines3.common.save_util import load_from_pkl
 
-    return int(load_from_pkl(run / "checkpoint" / "replay_buffer.pkl").size())
+    rb = load_from_pkl(run / "checkpoint" / "replay_buffer.pkl")
+    n = len(data)
+    assert np.array_equal(rb.observations[:n, 0], data.obs) and np.array_equal(rb.actions[:n, 0], data.actions)
+    assert np.array_equal(rb.rewards[:n, 0], data.rewards)
+    assert np.abs(rb.actions[n : rb.size()]).sum(axis=-1).min() > 0  # then the run's own actions
+    return int(rb.size())
 
 
 def test_sbx_paper_defaults_and_extra_algos() -> None:
@@ -242,20 +248,20 @@ def test_cli_refuses_algorithms_a_backend_lacks(tmp_path: Path) -> None:
         main(["train", "--resume", "--algo", "td3", "--run-dir", str(run), "--no-progress"])
 
 
-def test_sbx_sac_run_buffer_resume_eval(tmp_path: Path, small_buffer: tuple[Path, int],
+def test_sbx_sac_run_buffer_resume_eval(tmp_path: Path, small_buffer: tuple[Path, Transitions],
                                         capsys: pytest.CaptureFixture[str]) -> None:
     import sbx
 
     from agent.evaluate import load_policy
     from agent.train import train
 
-    buf, pre = small_buffer
+    buf, data = small_buffer
     run = tmp_path / "sbx_sac"
     assert train(sbx_config(run, "sac", plays=12, buffer=buf)) == {"run_dir": str(run), "plays": 12, "timesteps": 60}
     assert json.loads((run / "run.json").read_text())["backend"] == "sbx"
     ckpt = run / "checkpoint"
     assert json.loads((ckpt / "state.json").read_text()) == {"plays": 12, "timesteps": 60}
-    assert buffer_size(run) == pre + 60  # the pre-collected transitions, then every action of the run
+    assert saved_buffer(run, data) == len(data) + 60  # the pre-collected transitions, then every action of the run
     assert [int(r["play"]) for r in rows(run / "plays.csv")] == list(range(1, 13))
     seg0 = run / "logs" / "segment_0"
     assert list(seg0.glob("events.out.tfevents.*")), "no TensorBoard file"
@@ -273,7 +279,7 @@ def test_sbx_sac_run_buffer_resume_eval(tmp_path: Path, small_buffer: tuple[Path
     assert [int(r["play"]) for r in played] == list(range(1, 18))
     assert int(played[-1]["timesteps"]) == 85
     assert json.loads((ckpt / "state.json").read_text())["plays"] == 17
-    assert buffer_size(run) == pre + 85  # the resumed run went on filling the saved buffer
+    assert saved_buffer(run, data) == len(data) + 85  # the resumed run went on filling the saved buffer
     assert (run / "logs" / "segment_1" / "progress.csv").exists()
     resumed = load_policy(ckpt / "model.zip")  # finds run.json two folders up
     assert type(resumed) is sbx.SAC and resumed._n_updates > trained._n_updates
@@ -286,17 +292,17 @@ def test_sbx_sac_run_buffer_resume_eval(tmp_path: Path, small_buffer: tuple[Path
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == summary  # deterministic
 
 
-def test_sbx_td3_run_buffer_eval(tmp_path: Path, small_buffer: tuple[Path, int],
+def test_sbx_td3_run_buffer_eval(tmp_path: Path, small_buffer: tuple[Path, Transitions],
                                  capsys: pytest.CaptureFixture[str]) -> None:
     import sbx
 
     from agent.evaluate import load_policy
     from agent.train import train
 
-    buf, pre = small_buffer
+    buf, data = small_buffer
     run = tmp_path / "sbx_td3"
     assert train(sbx_config(run, "td3", plays=6, buffer=buf))["plays"] == 6
-    assert buffer_size(run) == pre + 30
+    assert saved_buffer(run, data) == len(data) + 30
     assert len(rows(run / "plays.csv")) == 6
     assert {p.name for p in (run / "checkpoint").iterdir()} == {"model.zip", "replay_buffer.pkl", "state.json"}
     model = load_policy(run)
