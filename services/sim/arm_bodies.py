@@ -12,7 +12,6 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 import pybullet as p
-from scipy.spatial.transform import Rotation
 
 from services.sim.ur10 import Joints, Shape, arm_shapes, link_frames, quat_from_matrix, tool_shapes
 
@@ -35,7 +34,7 @@ def _arrays(shapes: Iterable[Shape]) -> dict[str, list]:
             out["halfExtents"].append([0.0, 0.0, 0.0])
             out["lengths"].append(sh.size[1])
         out["positions"].append(list(sh.center))
-        out["orientations"].append(Rotation.from_euler("xyz", sh.rpy).as_quat().tolist())
+        out["orientations"].append(list(p.getQuaternionFromEuler(sh.rpy)))  # URDF rpy: extrinsic x-y-z
     return out
 
 

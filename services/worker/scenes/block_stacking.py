@@ -191,6 +191,8 @@ class BlockStackingScene(Scene):
         self.arm = ArmBodies(c, lateral_friction=self.cfg.friction, restitution=self.cfg.restitution)
         self.blocks: list[int] = []
         self._last_stacks: tuple[tuple[int, ...], StackMeasure] | None = None
+        #: the last act's or reset's measurements, reused by an act that moved nothing (a collision)
+        self._last_out: tuple[tuple[int, ...], dict[str, Any]] | None = None
         self._robot_to(s.home, s.grip_open)
         self.cell.clear_dynamic()
 
@@ -208,7 +210,9 @@ class BlockStackingScene(Scene):
         self.seed = args.seed if args.seed is not None else int(np.random.default_rng().integers(2**31))
         self.actions = 0
         self._build_world()
-        return self._measure(self._stacks())
+        out = self._measure(self._stacks())
+        self._last_out = (tuple(self.blocks), out)
+        return out
 
     @command(ActArgs)
     def act(self, args: ActArgs) -> dict[str, Any]:
@@ -248,8 +252,12 @@ class BlockStackingScene(Scene):
             block_pose, physics, stuck = self._drop(q, tcp_pos, tcp_quat)
             info["dropped"], info["stuck"] = True, stuck
         t3 = time.perf_counter()
-        after = self._stacks()
-        out = self._measure(after)
+        if block_pose is None and self._last_out is not None and self._last_out[0] == tuple(self.blocks):
+            after, out = before, dict(self._last_out[1])  # nothing moved: the last measurement stands
+        else:
+            after = self._stacks()
+            out = self._measure(after)
+        self._last_out = (tuple(self.blocks), out)
         if block_pose is not None:
             info["tcp_block_distance"] = float(np.linalg.norm(block_pose[:3] - tcp_pos))
             info["tcp_block_angle"] = symmetric_angle(tcp_quat, block_pose[3:], self.symmetries)
