@@ -149,6 +149,25 @@ def cmd_eval(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    from agent.reproduce import ReproduceConfig, reproduce, write_report
+
+    config = json.loads(args.config)
+    if not isinstance(config, dict):
+        raise SystemExit(f"expected --config to be a JSON object, got {args.config!r}")
+    cfg = ReproduceConfig(
+        out=args.out, seeds=args.seeds, first_seed=args.first_seed, algos=list(args.algos), backend=args.backend,
+        plays=args.plays, precollect_plays=args.precollect, eval_every=args.eval_every,
+        eval_episodes=args.eval_episodes, random_episodes=args.random_episodes, env_id=args.env,
+        env_kwargs=env_kwargs(args) if args.env != DEFAULT_ENV or config else {}, jobs=args.jobs,
+        buffer_per_seed=args.buffer_per_seed,
+    )
+    report = write_report(cfg) if args.report_only else reproduce(cfg, progress=not args.no_progress)
+    print(Path(cfg.out) / "report.md")
+    print((Path(cfg.out) / "report.md").read_text())
+    return 0 if report else 1
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     from agent.plots import plot_runs
 
@@ -214,6 +233,35 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", default=None, help="write per-episode results as JSON")
     _env_args(e)
     e.set_defaults(fn=cmd_eval)
+
+    r = sub.add_parser(
+        "reproduce", help="case A's learning evidence end to end: seeds x algorithms, evaluations, report",
+        description="Case A as the paper ran it, over several seeds: 1000 random plays, then per seed SAC and TD3 "
+        "for 3000 plays each from them, an evaluation of 20 deterministic episodes on held-out seeds every 250 "
+        "plays, the random policy on the same seeds, and a report (median and IQM with 95%% bootstrap intervals, "
+        "stack distribution, collisions) with a learning-curve PNG. Resumable: run the same command again to "
+        "continue. How long: about (plays x 20 actions x ms per action) per run, and runs go --jobs at a time; "
+        "on the 2-core machine a 3000-play SAC run takes ~25 min with --backend sb3 and less with sbx "
+        "(bench/RESULTS.md): 5 seeds x SAC + TD3 are hours.",
+    )
+    r.add_argument("case", choices=("case-a",))
+    r.add_argument("--seeds", type=int, default=5)
+    r.add_argument("--first-seed", type=int, default=0)
+    r.add_argument("--algos", nargs="+", default=["sac", "td3"])
+    r.add_argument("--backend", choices=("sb3", "sbx"), default="sb3")
+    r.add_argument("--plays", type=int, default=3000, help="training plays per run")
+    r.add_argument("--precollect", type=int, default=1000, help="random plays per seed before training")
+    r.add_argument("--eval-every", type=int, default=250)
+    r.add_argument("--eval-episodes", type=int, default=20)
+    r.add_argument("--random-episodes", type=int, default=100, help="episodes of the random baseline")
+    r.add_argument("--jobs", type=int, default=2, help="runs at a time, each in its own process")
+    r.add_argument("--buffer-per-seed", action="store_true",
+                   help="pre-collect the random plays once per seed (default: one set for every run, as the paper)")
+    r.add_argument("--out", default="runs/reproduce-case-a")
+    r.add_argument("--report-only", action="store_true", help="write the report of what is there, run nothing")
+    r.add_argument("--no-progress", action="store_true")
+    _env_args(r)
+    r.set_defaults(fn=cmd_reproduce)
 
     pl = sub.add_parser("plot", help="learning curves PNG, runs side by side")
     pl.add_argument("runs", nargs="+", help="LABEL=RUN_DIR (or plays.csv)")

@@ -1,4 +1,7 @@
-"""Evaluation: tower heights over M deterministic episodes of a trained policy (or of random actions)."""
+"""Evaluation: stacks over M deterministic episodes of a trained policy (or of random actions).
+
+The tower of an episode is its tallest connected stack on the play field (the scene's stack measure, in
+blocks); the height of the highest stacked block top is reported beside it (m, and in 8 cm layers)."""
 
 from __future__ import annotations
 
@@ -73,11 +76,13 @@ def evaluate(
             rows.append(
                 {
                     "episode": ep,
+                    "seed": seed + ep,
                     "return": float(play.get("return", 0.0)),
+                    "final_stack_blocks": int(play.get("final_stack_blocks", 0)),
+                    "max_stack_blocks": int(play.get("max_stack_blocks", 0)),
                     "final_tower_height_m": final_h,
                     "max_tower_height_m": float(play.get("max_tower_height", 0.0)),
-                    "final_tower_blocks": scene_api.tower_blocks(final_h),
-                    "max_tower_blocks": scene_api.tower_blocks(float(play.get("max_tower_height", 0.0))),
+                    "final_height_layers": scene_api.tower_blocks(final_h),
                     "collisions": int(play.get("collisions", 0)),
                     "growths": int(play.get("growths", 0)),
                     "abandoned": bool(play.get("abandoned", False)),
@@ -85,16 +90,21 @@ def evaluate(
             )
     finally:
         env.close()
-    blocks = np.array([r["final_tower_blocks"] for r in rows]) if rows else np.zeros(1)
+    def mean(key: str) -> float:
+        return float(np.mean([r[key] for r in rows])) if rows else 0.0
+
     summary = {
         "episodes": len(rows),
         "deterministic": deterministic,
         "policy": "random" if model is None else type(model).__name__,
-        "mean_return": float(np.mean([r["return"] for r in rows])) if rows else 0.0,
-        "mean_tower_blocks": float(blocks.mean()),
-        "max_tower_blocks": int(max((r["max_tower_blocks"] for r in rows), default=0)),
-        "mean_max_tower_height_m": float(np.mean([r["max_tower_height_m"] for r in rows])) if rows else 0.0,
-        "mean_collisions": float(np.mean([r["collisions"] for r in rows])) if rows else 0.0,
+        "mean_return": mean("return"),
+        "mean_final_stack_blocks": mean("final_stack_blocks"),
+        "median_final_stack_blocks": float(np.median([r["final_stack_blocks"] for r in rows])) if rows else 0.0,
+        "mean_max_stack_blocks": mean("max_stack_blocks"),
+        "max_stack_blocks": int(max((r["max_stack_blocks"] for r in rows), default=0)),
+        "mean_final_tower_height_m": mean("final_tower_height_m"),
+        "mean_max_tower_height_m": mean("max_tower_height_m"),
+        "mean_collisions": mean("collisions"),
     }
     logger.info("eval: %s", summary)
     return {"summary": summary, "episodes": rows}

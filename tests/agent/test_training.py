@@ -86,7 +86,7 @@ def test_precollect_train_resume_eval_plot(tmp_path: Path, capsys: pytest.Captur
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["episodes"] == 2 and summary["policy"] == "SAC" and summary["deterministic"] is True
     episodes = json.loads(out_json.read_text())["episodes"]
-    assert len(episodes) == 2 and all("final_tower_blocks" in e for e in episodes)
+    assert len(episodes) == 2 and all("final_stack_blocks" in e for e in episodes)
     # deterministic policy, same seeds: the same towers again
     assert main(["--log-level", "WARNING", "eval", str(run), "--episodes", "2"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1]) == summary

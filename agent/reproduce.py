@@ -1,0 +1,434 @@
+"""``deepbuilder reproduce case-a``: case A's learning evidence end to end, resumable.
+
+The plan, all under one output folder (default ``runs/reproduce-case-a``)::
+
+    data/random.npz            the paper's 1000 random plays, one set that every run starts from (as the
+                               paper's); with ``buffer_per_seed`` one set per seed k, data/random_s<k>.npz
+    <algo>_s<k>/               a training run (agent.train's layout) from that set, seed k, 3000 plays;
+      evals.csv                every 250 plays (and at 0 and the end): 20 deterministic episodes on
+                               held-out seeds (EVAL_SEED + 0..19, never used in training), one row per episode
+    random/evals.csv           the random policy on the same held-out seeds (the baseline)
+    report.json, report.md     per algorithm: median and IQM of the final stack over seeds with 95 %
+                               bootstrap intervals (scipy.stats.bootstrap), the distribution of stacks,
+                               collisions per play; the random baseline beside them
+    curves.png                 the evaluation stack against plays, one panel per algorithm (like the
+                               paper's Figs. 4/5), median over seeds with the interquartile range shaded
+
+Every step checks what is already there: a finished step is skipped, a training run is resumed from its
+checkpoint, an evaluation already in ``evals.csv`` is not run again; so the same command continues after a
+stop. The score of one seed is the mean final stack (blocks in the tallest connected stack on the play field,
+the scene's stack measure) over its evaluation episodes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import logging
+import math
+import time
+from collections.abc import Sequence
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from dataclasses import asdict, dataclass, field
+from multiprocessing import get_context
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+logger = logging.getLogger(__name__)
+
+#: the first held-out evaluation seed; training and pre-collection use seeds below 10_000
+EVAL_SEED = 100_000
+EVAL_COLUMNS = ("play", "episode", "seed", "return", "final_stack_blocks", "max_stack_blocks",
+                "final_tower_height_m", "collisions", "growths")
+
+
+@dataclass
+class ReproduceConfig:
+    out: str = "runs/reproduce-case-a"
+    seeds: int = 5
+    first_seed: int = 0
+    algos: list[str] = field(default_factory=lambda: ["sac", "td3"])
+    backend: str = "sb3"
+    plays: int = 3000
+    precollect_plays: int = 1000
+    eval_every: int = 250
+    eval_episodes: int = 20
+    random_episodes: int = 100
+    env_id: str = "deepbuilder/BlockStackingLocal-v0"
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+    jobs: int = 2
+    #: one set of random plays per seed (independent seeds; 5x the pre-collection) instead of one for all
+    buffer_per_seed: bool = False
+
+    @property
+    def seed_list(self) -> list[int]:
+        return list(range(self.first_seed, self.first_seed + self.seeds))
+
+
+# ---------------------------------------------------------------------------------------------- evaluation
+def _append_rows(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    new = not path.exists() or path.stat().st_size == 0
+    with path.open("a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(EVAL_COLUMNS), extrasaction="ignore")
+        if new:
+            w.writeheader()
+        w.writerows(rows)
+
+
+def read_evals(path: Path) -> dict[int, list[dict[str, float]]]:
+    """``evals.csv`` as ``play -> episode rows`` (numbers as floats); empty when the file is missing."""
+    out: dict[int, list[dict[str, float]]] = {}
+    if not path.exists():
+        return out
+    with path.open(newline="") as fh:
+        for row in csv.DictReader(fh):
+            out.setdefault(int(row["play"]), []).append({k: float(v) for k, v in row.items()})
+    return out
+
+
+def evaluate_at(model: Any, play: int, path: Path, cfg: ReproduceConfig) -> None:
+    """Evaluate ``model`` (None: random actions) on the held-out seeds and append the rows for ``play``."""
+    from agent.evaluate import evaluate
+
+    if play in read_evals(path):
+        return
+    episodes = cfg.eval_episodes if model is not None else cfg.random_episodes
+    result = evaluate(model, cfg.env_id, _env_kwargs(cfg, "eval"), episodes=episodes, seed=EVAL_SEED)
+    _append_rows(path, [{"play": play, **r} for r in result["episodes"]])
+
+
+class EvalEvery(BaseCallback):
+    """Evaluates the learner every ``every`` plays (counted like the play logger: finished plays only)."""
+
+    def __init__(self, cfg: ReproduceConfig, path: Path, start_play: int) -> None:
+        super().__init__()
+        self.cfg, self.path, self.plays = cfg, path, start_play
+
+    def _on_step(self) -> bool:
+        for info in self.locals.get("infos", ()):
+            if info.get("play") is None or self.plays >= self.cfg.plays:
+                continue
+            self.plays += 1
+            if self.plays % self.cfg.eval_every == 0 and self.plays < self.cfg.plays:
+                evaluate_at(self.model, self.plays, self.path, self.cfg)
+        return True
+
+
+# ---------------------------------------------------------------------------------------------- the steps
+def _env_kwargs(cfg: ReproduceConfig, session: str) -> dict[str, Any]:
+    kwargs = dict(cfg.env_kwargs)
+    if "manager_url" in kwargs:
+        kwargs.setdefault("session", session)
+    return kwargs
+
+
+def buffer_path(cfg: ReproduceConfig, seed: int) -> Path:
+    name = f"random_s{seed}.npz" if cfg.buffer_per_seed else "random.npz"
+    return Path(cfg.out) / "data" / name
+
+
+def buffer_seeds(cfg: ReproduceConfig) -> list[int]:
+    """The seeds whose pre-collection runs: every seed, or the first one for the shared set."""
+    return cfg.seed_list if cfg.buffer_per_seed else cfg.seed_list[:1]
+
+
+def run_dir(cfg: ReproduceConfig, algo: str, seed: int) -> Path:
+    return Path(cfg.out) / f"{algo}_s{seed}"
+
+
+def precollect(cfg: ReproduceConfig, seed: int) -> str:
+    """The random plays of ``seed`` (pre-collection seed); skipped when the file is there."""
+    from agent.precollect import collect_random
+    from agent.vec import make_vec_env
+
+    out = buffer_path(cfg, seed)
+    if out.exists():
+        return f"precollect s{seed}: there"
+    import torch
+
+    torch.set_num_threads(1)
+    venv = make_vec_env(cfg.env_id, 1, _env_kwargs(cfg, f"pre-s{seed}"), session=f"pre-s{seed}", seed=seed)
+    try:
+        data, figures = collect_random(venv, cfg.precollect_plays, seed=seed, plays_csv=out.with_suffix(".plays.csv"),
+                                       progress=False)
+    finally:
+        venv.close()
+    tmp = out.with_name(out.stem + ".tmp.npz")
+    data.save(tmp, meta={"env": cfg.env_id, "seed": seed, **figures})
+    tmp.rename(out)
+    tmp.with_suffix(".json").rename(out.with_suffix(".json"))
+    return f"precollect s{seed}: {figures['plays']} plays in {figures['seconds']:.0f} s"
+
+
+def train_one(cfg: ReproduceConfig, algo: str, seed: int) -> str:
+    """One training run with its evaluations; resumed from its checkpoint when there is one."""
+    from agent.train import TrainConfig, train
+
+    rd = run_dir(cfg, algo, seed)
+    evals = rd / "evals.csv"
+    done = read_evals(evals)
+    if cfg.plays in done:
+        return f"{algo} s{seed}: there"
+    t0 = time.perf_counter()
+    state = rd / "checkpoint" / "state.json"
+    resume = state.exists()
+    start = int(json.loads(state.read_text())["plays"]) if resume else 0
+    tc = TrainConfig(algo=algo, backend=cfg.backend, run_dir=str(rd), env_id=cfg.env_id,  # type: ignore[arg-type]
+                     env_kwargs=_env_kwargs(cfg, f"{algo}-s{seed}"), plays=cfg.plays, seed=seed,
+                     session=f"{algo}-s{seed}", buffer=str(buffer_path(cfg, seed)), progress_bar=False)
+    if start < cfg.plays:
+        if start == 0 and 0 not in done:
+            # the learner before any update: what the pre-collected plays alone give (the curve's first point)
+            _evaluate_untrained(tc, evals, cfg)
+        train(tc, resume=resume, callbacks=[EvalEvery(cfg, evals, start)])
+    from agent.evaluate import load_policy
+
+    evaluate_at(load_policy(rd), cfg.plays, evals, cfg)
+    return f"{algo} s{seed}: {cfg.plays} plays in {time.perf_counter() - t0:.0f} s"
+
+
+def _evaluate_untrained(tc: Any, evals: Path, cfg: ReproduceConfig) -> None:
+    from agent.train import build_model
+    from agent.vec import make_vec_env
+
+    venv = make_vec_env(tc.env_id, 1, tc.env_kwargs, session=f"{tc.session}-init", seed=tc.seed)
+    try:
+        evaluate_at(build_model(tc, venv), 0, evals, cfg)
+    finally:
+        venv.close()
+
+
+def baseline(cfg: ReproduceConfig) -> str:
+    path = Path(cfg.out) / "random" / "evals.csv"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    evaluate_at(None, 0, path, cfg)
+    return "random baseline: there"
+
+
+def _task(kind: str, cfg: ReproduceConfig, algo: str, seed: int) -> str:
+    from services.logging import configure_logging
+
+    configure_logging("WARNING")
+    if kind == "precollect":
+        return precollect(cfg, seed)
+    if kind == "baseline":
+        return baseline(cfg)
+    return train_one(cfg, algo, seed)
+
+
+def plays_done(cfg: ReproduceConfig) -> int:
+    """Plays finished so far over every step (pre-collection and training), for the progress bar."""
+    total = 0
+    for seed in buffer_seeds(cfg):
+        pre = buffer_path(cfg, seed)
+        total += cfg.precollect_plays if pre.exists() else _lines(pre.with_suffix(".plays.csv"))
+    for seed in cfg.seed_list:
+        for algo in cfg.algos:
+            total += min(cfg.plays, _lines(run_dir(cfg, algo, seed) / "plays.csv"))
+    return total
+
+
+def _lines(path: Path) -> int:
+    if not path.exists():
+        return 0
+    with path.open() as fh:
+        return max(0, sum(1 for _ in fh) - 1)
+
+
+def reproduce(cfg: ReproduceConfig, progress: bool = True) -> dict[str, Any]:
+    """Run every missing step (``cfg.jobs`` at a time, each in its own process), then write the report."""
+    from tqdm import tqdm
+
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "data").mkdir(exist_ok=True)
+    _check_config(out, cfg)
+    total = len(buffer_seeds(cfg)) * cfg.precollect_plays + len(cfg.seed_list) * len(cfg.algos) * cfg.plays
+    bar = tqdm(total=total, initial=plays_done(cfg), unit="play", disable=not progress, desc="case A")
+    ctx = get_context("spawn")
+    with ProcessPoolExecutor(max_workers=max(1, cfg.jobs), mp_context=ctx) as pool:
+        pending: dict[Future[str], tuple[str, str, int]] = {pool.submit(_task, "baseline", cfg, "", 0): ("b", "", 0)}
+        for seed in buffer_seeds(cfg):
+            pending[pool.submit(_task, "precollect", cfg, "", seed)] = ("precollect", "", seed)
+        queued = [(algo, seed) for seed in cfg.seed_list for algo in cfg.algos]
+        while pending:
+            finished, _ = wait(pending, timeout=10, return_when=FIRST_COMPLETED)
+            for fut in finished:
+                kind, _algo, seed = pending.pop(fut)
+                logger.info("%s", fut.result())  # a failed step raises here, after the others stopped
+                if kind == "precollect":
+                    for algo, s in [q for q in queued if not cfg.buffer_per_seed or q[1] == seed]:
+                        pending[pool.submit(_task, "train", cfg, algo, s)] = ("train", algo, s)
+                        queued.remove((algo, s))
+            bar.n = plays_done(cfg)
+            bar.refresh()
+    bar.close()
+    report = write_report(cfg)
+    return report
+
+
+def _check_config(out: Path, cfg: ReproduceConfig) -> None:
+    """A folder belongs to one plan: continuing it with other settings would mix two experiments."""
+    path = out / "reproduce.json"
+    mine = {k: v for k, v in asdict(cfg).items() if k not in ("jobs", "out")}
+    if path.exists():
+        theirs = {k: v for k, v in json.loads(path.read_text()).items() if k not in ("jobs", "out")}
+        if theirs != mine:
+            diff = {k: (theirs.get(k), mine.get(k)) for k in set(theirs) | set(mine) if theirs.get(k) != mine.get(k)}
+            raise ValueError(f"expected the settings of {path} to continue it, got other values: {diff}")
+    else:
+        path.write_text(json.dumps(asdict(cfg), indent=2))
+
+
+# ---------------------------------------------------------------------------------------------- the report
+def interval(scores: np.ndarray, stat: str, seed: int = 0) -> tuple[float, float, float]:
+    """Point estimate and 95 % percentile-bootstrap interval of the median or the IQM of ``scores : (n,)``."""
+    from scipy import stats
+
+    def iqm(x: np.ndarray, axis: int = -1) -> np.ndarray:
+        return np.asarray(stats.trim_mean(x, 0.25, axis=axis))
+
+    def median(x: np.ndarray, axis: int = -1) -> np.ndarray:
+        return np.asarray(np.median(x, axis=axis))
+
+    if stat not in ("median", "iqm"):
+        raise ValueError(f"expected stat 'median' or 'iqm', got {stat!r}")
+    fn = median if stat == "median" else iqm
+    point = float(fn(scores, axis=-1))
+    if len(scores) < 2 or np.all(scores == scores[0]):
+        return point, point, point
+    res = stats.bootstrap((scores,), fn, n_resamples=10_000, confidence_level=0.95, method="percentile",
+                          rng=np.random.default_rng(seed))
+    return point, float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def _summarise(episodes: list[dict[str, float]]) -> dict[str, float]:
+    return {
+        "stack": float(np.mean([e["final_stack_blocks"] for e in episodes])),
+        "max_stack": float(np.mean([e["max_stack_blocks"] for e in episodes])),
+        "collisions_per_play": float(np.mean([e["collisions"] for e in episodes])),
+        "return": float(np.mean([e["return"] for e in episodes])),
+    }
+
+
+def write_report(cfg: ReproduceConfig) -> dict[str, Any]:
+    out = Path(cfg.out)
+    report: dict[str, Any] = {"config": asdict(cfg), "algos": {}, "random": None}
+    rnd = read_evals(out / "random" / "evals.csv").get(0)
+    if rnd:
+        report["random"] = {**_summarise(rnd), "episodes": len(rnd),
+                            "stack_counts": _counts([e["final_stack_blocks"] for e in rnd])}
+    for algo in cfg.algos:
+        per_seed, curves, finals, train_coll = {}, {}, [], []
+        for seed in cfg.seed_list:
+            evals = read_evals(run_dir(cfg, algo, seed) / "evals.csv")
+            curves[seed] = {play: _summarise(eps)["stack"] for play, eps in sorted(evals.items())}
+            if cfg.plays in evals:
+                per_seed[seed] = _summarise(evals[cfg.plays])
+                finals += [e["final_stack_blocks"] for e in evals[cfg.plays]]
+            train_coll.append(_train_collisions(run_dir(cfg, algo, seed) / "plays.csv"))
+        entry: dict[str, Any] = {"seeds_done": sorted(per_seed), "per_seed": per_seed, "curves": curves}
+        if per_seed:
+            scores = np.array([v["stack"] for v in per_seed.values()])
+            entry["median"] = interval(scores, "median")
+            entry["iqm"] = interval(scores, "iqm")
+            entry["stack_counts"] = _counts(finals)
+            entry["collisions_per_play"] = float(np.mean([v["collisions_per_play"] for v in per_seed.values()]))
+            entry["train_collisions_last_250"] = float(np.nanmean(train_coll)) if train_coll else math.nan
+        report["algos"][algo] = entry
+    (out / "report.json").write_text(json.dumps(report, indent=2, default=float))
+    (out / "report.md").write_text(report_markdown(report))
+    plot_curves(report, out / "curves.png")
+    return report
+
+
+def _counts(values: Sequence[float]) -> dict[str, int]:
+    vals = [int(v) for v in values]
+    return {str(k): vals.count(k) for k in range(0, max(vals, default=0) + 1)}
+
+
+def _train_collisions(plays_csv: Path) -> float:
+    if not plays_csv.exists():
+        return math.nan
+    with plays_csv.open(newline="") as fh:
+        rows = [r for r in csv.DictReader(fh) if r.get("phase") != "random"]
+    last = rows[-250:]
+    return float(np.mean([float(r["collisions"]) for r in last])) if last else math.nan
+
+
+def report_markdown(report: dict[str, Any]) -> str:
+    cfg = report["config"]
+    lines = [
+        f"# Case A, {cfg['seeds']} seeds x {cfg['plays']} plays from {cfg['precollect_plays']} random plays "
+        f"({cfg['backend']} backend, the paper's reward and settings)",
+        "",
+        f"Final stack: blocks in the tallest connected stack on the play field after {cfg['plays']} plays, the mean "
+        f"over {cfg['eval_episodes']} deterministic episodes on held-out seeds per training seed; median and IQM "
+        "over seeds with 95 % percentile-bootstrap intervals.",
+        "",
+        "| policy | seeds | median final stack [95 % CI] | IQM final stack [95 % CI] | per-seed scores | "
+        "collisions per play (eval) | final stacks (0/1/2/...) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for algo, e in report["algos"].items():
+        if "median" not in e:
+            lines.append(f"| {algo.upper()} | 0 of {cfg['seeds']} done | | | | | |")
+            continue
+        med, iqm = e["median"], e["iqm"]
+        scores = ", ".join(f"{v['stack']:.2f}" for v in e["per_seed"].values())
+        counts = "/".join(str(c) for c in e["stack_counts"].values())
+        lines.append(f"| {algo.upper()} | {len(e['per_seed'])} | {med[0]:.2f} [{med[1]:.2f}, {med[2]:.2f}] | "
+                     f"{iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] | {scores} | {e['collisions_per_play']:.2f} | "
+                     f"{counts} |")
+    r = report["random"]
+    if r:
+        counts = "/".join(str(c) for c in r["stack_counts"].values())
+        lines.append(f"| random | {r['episodes']} episodes | {r['stack']:.2f} (mean) | | | "
+                     f"{r['collisions_per_play']:.2f} | {counts} |")
+    lines += ["", "Evaluation stack (mean over episodes) per seed against plays:", ""]
+    for algo, e in report["algos"].items():
+        for seed, curve in e["curves"].items():
+            pts = ", ".join(f"{p}: {v:.2f}" for p, v in curve.items())
+            lines.append(f"- {algo.upper()} seed {seed}: {pts}")
+    return "\n".join(lines) + "\n"
+
+
+def plot_curves(report: dict[str, Any], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    algos = list(report["algos"])
+    fig, axes = plt.subplots(1, max(1, len(algos)), figsize=(5 * max(1, len(algos)), 3.8), sharey=True,
+                             squeeze=False)
+    rnd = report["random"]
+    for ax, algo in zip(axes[0], algos, strict=False):
+        curves = report["algos"][algo]["curves"]
+        plays = sorted({int(p) for c in curves.values() for p in c})
+        for c in curves.values():
+            xs = sorted(int(p) for p in c)
+            ax.plot(xs, [c[p] for p in xs], color="0.75", lw=0.8)
+        if plays:
+            grid = np.array([[c.get(p, np.nan) for p in plays] for c in curves.values()], dtype=float)
+            ok = ~np.all(np.isnan(grid), axis=0)
+            xs = np.array(plays)[ok]
+            g = grid[:, ok]
+            ax.fill_between(xs, np.nanpercentile(g, 25, axis=0), np.nanpercentile(g, 75, axis=0), alpha=0.3,
+                            label="IQR over seeds")
+            ax.plot(xs, np.nanmedian(g, axis=0), lw=2, label="median over seeds")
+        if rnd:
+            ax.axhline(rnd["stack"], ls="--", color="k", lw=1, label="random policy")
+        ax.set_title(f"{algo.upper()} ({len(curves)} seeds)")
+        ax.set_xlabel("training plays (after the random plays)")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("final stack, eval [blocks]")
+    axes[0][0].legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,87 @@
+"""``deepbuilder reproduce case-a`` at a tiny size: every step runs, the report says what was measured, a second
+call runs nothing again, a stopped plan continues where it stopped, and other settings are refused."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agent.reproduce import EVAL_SEED, ReproduceConfig, interval, read_evals, reproduce, run_dir
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.fixture(scope="module")
+def plan(tmp_path_factory: pytest.TempPathFactory) -> tuple[ReproduceConfig, dict]:
+    cfg = ReproduceConfig(out=str(tmp_path_factory.mktemp("rep")), seeds=2, algos=["sac"], plays=2,
+                          precollect_plays=1, eval_every=1, eval_episodes=1, random_episodes=2, jobs=2)
+    return cfg, reproduce(cfg, progress=False)
+
+
+def test_every_step_ran_and_is_reported(plan: tuple[ReproduceConfig, dict]) -> None:
+    cfg, report = plan
+    out = Path(cfg.out)
+    assert (out / "data" / "random.npz").exists()  # one shared set of random plays
+    for seed in (0, 1):
+        rd = run_dir(cfg, "sac", seed)
+        assert [r["phase"] for r in _rows(rd / "plays.csv")] == ["train", "train"]
+        evals = read_evals(rd / "evals.csv")
+        assert sorted(evals) == [0, 1, 2] and all(len(v) == 1 for v in evals.values())
+        assert evals[2][0]["seed"] == EVAL_SEED  # held-out seeds
+        assert json.loads((rd / "run.json").read_text())["seed"] == seed
+    rnd = read_evals(out / "random" / "evals.csv")[0]
+    assert [e["seed"] for e in rnd] == [EVAL_SEED, EVAL_SEED + 1]
+    sac = report["algos"]["sac"]
+    assert sac["seeds_done"] == [0, 1] and len(sac["median"]) == 3 and len(sac["iqm"]) == 3
+    assert sum(sac["stack_counts"].values()) == 2  # one final episode per seed
+    assert report["random"]["episodes"] == 2
+    md = (out / "report.md").read_text()
+    assert "| SAC | 2 |" in md and "| random | 2 episodes |" in md
+    assert (out / "curves.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_second_call_runs_nothing_again(plan: tuple[ReproduceConfig, dict]) -> None:
+    cfg, _ = plan
+    before = {p: p.read_bytes() for p in Path(cfg.out).rglob("*.csv")}
+    reproduce(cfg, progress=False)
+    after = {p: p.read_bytes() for p in Path(cfg.out).rglob("*.csv")}
+    assert before == after
+
+
+def test_a_stopped_plan_continues_where_it_stopped(plan: tuple[ReproduceConfig, dict]) -> None:
+    cfg, _ = plan
+    evals = run_dir(cfg, "sac", 1) / "evals.csv"
+    rows = _rows(evals)
+    with evals.open("w", newline="") as fh:  # as if stopped after the run's last checkpoint, before its last eval
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(r for r in rows if r["play"] != "2")
+    plays = (run_dir(cfg, "sac", 1) / "plays.csv").read_bytes()
+    reproduce(cfg, progress=False)
+    assert sorted(read_evals(evals)) == [0, 1, 2]
+    assert (run_dir(cfg, "sac", 1) / "plays.csv").read_bytes() == plays  # no play trained twice
+
+
+def test_other_settings_are_refused(plan: tuple[ReproduceConfig, dict]) -> None:
+    cfg, _ = plan
+    other = ReproduceConfig(**{**cfg.__dict__, "plays": 3})
+    with pytest.raises(ValueError, match="plays"):
+        reproduce(other, progress=False)
+
+
+def test_interval_median_and_iqm() -> None:
+    scores = np.array([0.0, 1.0, 2.0, 3.0, 10.0])
+    med, lo, hi = interval(scores, "median")
+    assert med == 2.0 and lo <= med <= hi and lo < hi
+    iqm, lo, hi = interval(scores, "iqm")
+    assert iqm == pytest.approx(2.0) and lo <= iqm <= hi  # the mean of the middle three: 10 does not pull it
+    assert interval(np.array([3.0, 3.0, 3.0]), "iqm") == (3.0, 3.0, 3.0)
+    with pytest.raises(ValueError, match="median"):
+        interval(scores, "mean")
