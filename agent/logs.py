@@ -123,6 +123,10 @@ class PlayCallback(BaseCallback):
             self._checkpoint_due = False
             self.save_checkpoint()
         if self._stop_due:
+            # this step is beyond the budget and is not stored: take it back from the action count too, so that
+            # state.json and a resumed run count only the actions in the replay buffer
+            self.model.num_timesteps -= self.training_env.num_envs
+            self.num_timesteps = self.model.num_timesteps
             return False
         for info in self.locals.get("infos", ()):
             play = info.get("play")
