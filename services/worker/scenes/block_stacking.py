@@ -58,7 +58,10 @@ Length = Annotated[float, Field(gt=0.01, le=0.5)]
 
 class BlockStackingConfig(SceneConfig):
     planner: Literal["BiTRRT", "RRTConnect"] = Field(default="BiTRRT", description="P2 planner (the paper: BiTRRT)")
-    plan_max_iterations: int = Field(default=5000, ge=1, le=1_000_000, description="planner iterations per action")
+    plan_max_iterations: int = Field(
+        default=1000, ge=1, le=1_000_000,
+        description="planner iterations per action (measured over 3000 random actions: every solvable search "
+                    "took <= 343; an unsolvable one costs the whole budget, 0.6 s at 5000)")
     plan_timeout_s: float = Field(default=3.0, gt=0.0, le=60.0, description="wall-clock guard per plan")
     plan_resolution: float = Field(default=0.003, gt=0.0, le=0.1, description="motion-check step, fraction of extent")
     plan_range: float = Field(default=0.5, ge=0.0, le=10.0, description="longest tree extension, rad (0: OMPL's)")
