@@ -14,10 +14,12 @@ _bearer = HTTPBearer(auto_error=False, description="DEEPBUILDER_TOKEN")
 
 
 def check_token(expected: str | None, presented: str | None) -> None:
-    """Raise :class:`Unauthorized` unless ``presented`` equals ``expected`` (constant time)."""
-    if expected is None:
+    """Raise :class:`Unauthorized` unless ``presented`` equals ``expected`` (constant time).
+
+    An empty or blank ``expected`` is no token at all (docker-compose's ``${DEEPBUILDER_TOKEN:-}``): refused."""
+    if expected is None or not expected.strip():
         raise Unauthorized("this route needs a token, but the service has none configured (set DEEPBUILDER_TOKEN)")
-    if presented is None:
+    if not presented:
         raise Unauthorized("expected 'Authorization: Bearer <DEEPBUILDER_TOKEN>', got no credentials")
     if not hmac.compare_digest(expected.encode(), presented.encode()):
         raise Unauthorized("expected the configured DEEPBUILDER_TOKEN, got a different token")
@@ -33,3 +35,6 @@ def require_token(
 
 
 TokenDep = Annotated[None, Depends(require_token)]
+
+#: the bearer scheme of the OpenAPI spec, for routes that check the token themselves (with other credentials)
+bearer_scheme = _bearer

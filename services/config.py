@@ -7,7 +7,9 @@ shared: ``DEEPBUILDER_TOKEN``, ``DEEPBUILDER_HOST``.
 
 from __future__ import annotations
 
-from pydantic import SecretStr
+from typing import Any
+
+from pydantic import SecretStr, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -19,8 +21,17 @@ class ServiceSettings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = 8000
     #: Bearer token for routes that move a machine, write a PLC variable or kill processes.
-    #: ``None`` means such routes are refused (401) -- there is no open default.
+    #: ``None`` means such routes are refused (401) -- there is no open default. An empty (or blank) value,
+    #: as docker-compose's ``${DEEPBUILDER_TOKEN:-}`` gives, means the same: no token, never a valid empty one.
     token: SecretStr | None = None
     log_level: str = "INFO"
     #: Largest accepted request body in bytes (413 beyond).
     max_body_bytes: int = 8 * 1024 * 1024
+
+    @field_validator("token", mode="before")
+    @classmethod
+    def _blank_token_is_none(cls, value: Any) -> Any:
+        text = value.get_secret_value() if isinstance(value, SecretStr) else value
+        if isinstance(text, str) and not text.strip():
+            return None
+        return value

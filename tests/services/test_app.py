@@ -11,9 +11,9 @@ from fastapi import APIRouter
 from pydantic import BaseModel
 
 from services.app import create_app
-from services.auth import TokenDep
+from services.auth import TokenDep, check_token
 from services.config import ServiceSettings
-from services.errors import Conflict, NotFound
+from services.errors import Conflict, NotFound, Unauthorized
 from tests.support.server import running_server
 
 router = APIRouter()
@@ -137,3 +137,16 @@ def test_no_token_configured_refuses() -> None:
     with running_server(app) as url:
         r = httpx.post(f"{url}/guarded", headers={"Authorization": "Bearer anything"})
         assert r.status_code == 401 and "none configured" in r.json()["detail"]
+
+
+def test_empty_token_configured_refuses(monkeypatch: pytest.MonkeyPatch) -> None:
+    """An empty DEEPBUILDER_TOKEN is no token (401 'none configured'), and an empty credential never matches."""
+    monkeypatch.setenv("DEEPBUILDER_TOKEN", "")
+    app = create_app(title="t", version="0", settings=ServiceSettings(), routers=[router])
+    with running_server(app) as url:
+        for headers in ({}, {"Authorization": "Bearer"}, {"Authorization": "Bearer x"}):
+            r = httpx.post(f"{url}/guarded", headers=headers)
+            assert r.status_code == 401 and "none configured" in r.json()["detail"], (headers, r.text)
+    for expected, presented in (("", ""), ("  ", "  "), ("tok", "")):
+        with pytest.raises(Unauthorized):
+            check_token(expected, presented)
