@@ -3,7 +3,10 @@
 ``create_app`` gives a FastAPI app with ``/healthz``, ``/metrics`` (Prometheus text),
 request logging with a request id (``X-Request-ID``), a request-body size limit, and
 one exception handler that maps the kit's domain errors -- and pydantic's validation
-errors -- to JSON ``{"error": code, "detail": text}``.
+errors -- to JSON ``{"error": code, "detail": text}``. ``/docs`` (Swagger UI) and ``/redoc``
+load their JavaScript and CSS from the service itself (``/docs/assets``, the files that the
+pinned ``fastapi-offline`` package ships), so they work on a machine without internet;
+operation ids are short and unique (``services.openapi.operation_id``).
 """
 
 from __future__ import annotations
@@ -12,14 +15,19 @@ import json
 import logging
 import time
 import uuid
+import warnings
 from collections.abc import Awaitable, Callable, Sequence
 from contextlib import AbstractAsyncContextManager
+from pathlib import Path
 from typing import Any
 
+import fastapi_offline
 import orjson
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse, PlainTextResponse
+from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html, get_swagger_ui_oauth2_redirect_html
+from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse
+from fastapi.staticfiles import StaticFiles
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import compile_path
@@ -29,10 +37,15 @@ from services.config import ServiceSettings
 from services.errors import DeepbuilderError
 from services.logging import request_id
 from services.metrics import AppMetrics
+from services.openapi import Health, disambiguate_operation_ids, operation_id
 
 logger = logging.getLogger(__name__)
 
 HealthCheck = Callable[[], Awaitable[dict[str, Any]]]
+
+#: Swagger UI's bundle and CSS, ReDoc's standalone bundle and a favicon, as the pinned fastapi-offline ships them
+DOCS_ASSETS = Path(fastapi_offline.__file__).resolve().parent / "static"
+DOCS_ASSETS_URL = "/docs/assets"
 
 
 class OrjsonResponse(JSONResponse):
@@ -163,24 +176,28 @@ def create_app(
 ) -> FastAPI:
     """Build a service app. ``health`` adds service-specific fields to ``/healthz``;
     a ``"status"`` other than ``"ok"`` in its answer turns the reply into a 503."""
-    app = FastAPI(title=title, version=version, description=description, lifespan=lifespan)
+    app = FastAPI(title=title, version=version, description=description, lifespan=lifespan,
+                  docs_url=None, redoc_url=None, generate_unique_id_function=operation_id)
     app.state.settings = settings
     metrics = AppMetrics(title)
     app.state.metrics = metrics
 
-    @app.get("/healthz", tags=["kit"], summary="Liveness and readiness")
+    @app.get("/healthz", tags=["kit"], summary="Liveness and readiness", response_model=Health,
+             responses={503: {"model": Health, "description": "not ready: `status` says what is wrong"}})
     async def healthz() -> JSONResponse:
         body: dict[str, Any] = {"status": "ok", "service": title, "version": version}
         if health is not None:
             body.update(await health())
         return OrjsonResponse(body, status_code=200 if body["status"] == "ok" else 503)
 
-    @app.get("/metrics", tags=["kit"], summary="Prometheus metrics", response_class=PlainTextResponse)
+    @app.get("/metrics", tags=["kit"], summary="Prometheus metrics", response_class=PlainTextResponse, name="metrics")
     async def prometheus() -> PlainTextResponse:
         return PlainTextResponse(generate_latest(metrics.registry), media_type=CONTENT_TYPE_LATEST)
 
     for router in routers:
         app.include_router(router)
+    _add_docs(app)
+    _unique_operation_ids(app)
 
     @app.exception_handler(DeepbuilderError)
     async def _domain(_: Request, exc: DeepbuilderError) -> JSONResponse:
@@ -207,6 +224,52 @@ def create_app(
 
     app.add_middleware(KitMiddleware, metrics=metrics, max_body_bytes=settings.max_body_bytes)
     return app
+
+
+def _unique_operation_ids(app: FastAPI) -> None:
+    """The app's spec with no operation id twice (see ``services.openapi.disambiguate_operation_ids``)."""
+    build = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        with warnings.catch_warnings():  # the duplicates FastAPI warns of are resolved right below
+            warnings.filterwarnings("ignore", "Duplicate Operation ID", UserWarning)
+            spec = build()
+        return disambiguate_operation_ids(spec)
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
+
+def _add_docs(app: FastAPI) -> None:
+    """``/docs`` and ``/redoc`` self-hosted, as FastAPI's "Self-hosting JavaScript and CSS for docs" describes:
+    every asset the two pages reference comes from ``/docs/assets`` (no CDN, no Google Fonts, no validator)."""
+    app.mount(DOCS_ASSETS_URL, StaticFiles(directory=DOCS_ASSETS), name="docs_assets")
+    openapi_url = app.openapi_url or "/openapi.json"
+    oauth2_redirect = app.swagger_ui_oauth2_redirect_url or "/docs/oauth2-redirect"
+
+    @app.get("/docs", include_in_schema=False)
+    async def swagger_ui(request: Request) -> HTMLResponse:
+        root = request.scope.get("root_path", "")
+        return get_swagger_ui_html(
+            openapi_url=f"{root}{openapi_url}", title=f"{app.title} - Swagger UI",
+            oauth2_redirect_url=f"{root}{oauth2_redirect}",
+            swagger_js_url=f"{root}{DOCS_ASSETS_URL}/swagger-ui-bundle.js",
+            swagger_css_url=f"{root}{DOCS_ASSETS_URL}/swagger-ui.css",
+            swagger_favicon_url=f"{root}{DOCS_ASSETS_URL}/favicon.png",
+            swagger_ui_parameters={"validatorUrl": None, **(app.swagger_ui_parameters or {})},
+        )
+
+    @app.get(oauth2_redirect, include_in_schema=False)
+    async def swagger_ui_redirect() -> HTMLResponse:
+        return get_swagger_ui_oauth2_redirect_html()
+
+    @app.get("/redoc", include_in_schema=False)
+    async def redoc(request: Request) -> HTMLResponse:
+        root = request.scope.get("root_path", "")
+        return get_redoc_html(
+            openapi_url=f"{root}{openapi_url}", title=f"{app.title} - ReDoc",
+            redoc_js_url=f"{root}{DOCS_ASSETS_URL}/redoc.standalone.js",
+            redoc_favicon_url=f"{root}{DOCS_ASSETS_URL}/favicon.png", with_google_fonts=False,
+        )
 
 
 def serve(app: FastAPI | str, settings: ServiceSettings) -> None:

@@ -133,7 +133,9 @@ async def call_instance(instance_id: str, request: Request) -> OrjsonResponse:
 
 @router.get("/{instance_id}/images", summary="Zip of the session's screenshots (Images)",
             response_class=Response,
-            responses={200: {"content": {"application/zip": {}}}, **_documented(e404=_UNKNOWN, e422="bad query")})
+            responses={200: {"content": {"application/zip": {"schema": {"type": "string", "format": "binary"}}},
+                             "description": "a zip of the session's PNG screenshots (empty if none were taken)"},
+                       **_documented(e404=_UNKNOWN, e422="bad query")})
 async def get_images(
     instance_id: str, sup: SupervisorDep,
     clear: Annotated[bool, Query(description="delete the images once zipped, as the original did")] = False,
