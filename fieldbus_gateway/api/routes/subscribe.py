@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import logging
 
 import orjson
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
+from starlette.websockets import WebSocketState
 
 from fieldbus_gateway.api.deps import GatewayDep
 
+logger = logging.getLogger(__name__)
 router = APIRouter(tags=["subscribe"])
 UNKNOWN_NAME_CLOSE = 4404
 
@@ -28,6 +31,9 @@ async def subscribe(websocket: WebSocket, gateway: GatewayDep) -> None:
         return
     names = list(dict.fromkeys(names))
     sub = gateway.hub.add(names)
+    code: int | str = "none"
+    receiver: asyncio.Task[int | str] | None = None
+    getter: asyncio.Task[object] | None = None
     try:
         snapshot = await gateway.read_many(names)
         sub.seed(snapshot)
@@ -38,19 +44,30 @@ async def subscribe(websocket: WebSocket, gateway: GatewayDep) -> None:
             done, _ = await asyncio.wait({getter, receiver}, return_when=asyncio.FIRST_COMPLETED)
             if getter in done:
                 await websocket.send_text(orjson.dumps(getter.result()).decode())
-            else:
-                getter.cancel()
-        receiver.cancel()
-    except (WebSocketDisconnect, RuntimeError):
-        pass
+        code = receiver.result()
+    except WebSocketDisconnect as exc:  # a send to a client that is gone (a closed browser tab): normal
+        code = exc.code
+    except RuntimeError:  # the connection's state machine says it is over
+        code = "gone"
     finally:
+        for task in (getter, receiver):
+            if task is not None:
+                task.cancel()
         gateway.hub.remove(sub)
-        with contextlib.suppress(RuntimeError):
-            await websocket.close()
+        if (websocket.client_state, websocket.application_state) == (WebSocketState.CONNECTED,) * 2:
+            with contextlib.suppress(WebSocketDisconnect, RuntimeError):
+                await websocket.close()
+        client = f"{websocket.client.host}:{websocket.client.port}" if websocket.client else "?"
+        shown = ",".join(names[:4]) + (f" and {len(names) - 4} more" if len(names) > 4 else "")
+        logger.info("subscriber %s of %s left (close code %s)", client, shown, code)
 
 
-async def _drain(websocket: WebSocket) -> None:
-    """Read (and ignore) client messages until the client goes away."""
-    with contextlib.suppress(WebSocketDisconnect, RuntimeError):
+async def _drain(websocket: WebSocket) -> int | str:
+    """Read (and ignore) client messages until the client goes away; its close code (1006: no close frame)."""
+    try:
         while True:
             await websocket.receive_text()
+    except WebSocketDisconnect as exc:
+        return exc.code
+    except RuntimeError:
+        return "gone"
