@@ -7,7 +7,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from services.config import ServiceSettings
 
@@ -53,12 +53,24 @@ class Settings(ServiceSettings):
     stop_grace_s: float = _f(2.0, "stop_grace_s", ge=0)
     call_timeout_s: float = _f(60.0, "call_timeout_s", gt=0)
     max_call_timeout_s: float = _f(600.0, "max_call_timeout_s", gt=0)
+    #: no call may ask for less (422); between this and ``call_timeout_s`` only with the admin token (403), since
+    #: a call that overruns its timeout makes the watchdog replace the worker
+    min_call_timeout_s: float = _f(1.0, "min_call_timeout_s", gt=0)
+    #: an instance with no call for this long is stopped (an ``idle_reaped`` event says so); 0: never
+    idle_timeout_s: float = _f(1800.0, "idle_timeout_s", ge=0)
     #: calls waiting for (or running on) one instance; one more gets 429
     queue_limit: int = _f(8, "queue_limit", ge=1)
     #: answer ``POST /instances/{id}/call`` without FastAPI's router (same route function; off only to compare)
     fast_call: bool = _f(True, "fast_call")
     #: events kept for ``GET /events``
     event_capacity: int = _f(10_000, "event_capacity", ge=10)
+
+    @model_validator(mode="after")
+    def _timeouts_in_order(self) -> Settings:
+        if not self.min_call_timeout_s <= self.call_timeout_s <= self.max_call_timeout_s:
+            raise ValueError(f"expected min_call_timeout_s <= call_timeout_s <= max_call_timeout_s, got "
+                             f"{self.min_call_timeout_s} / {self.call_timeout_s} / {self.max_call_timeout_s}")
+        return self
 
     @property
     def run_dir(self) -> Path:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import logging
+import secrets
 import signal
 import time
 from collections.abc import Callable
@@ -47,6 +48,10 @@ class Instance:
         self.restarts = 0
         self.failures = 0
         self.created = time.time()
+        #: the secret that lets its creator call, restart and delete it (``api/access.py``); never in ``describe``
+        self.lease = secrets.token_urlsafe(24)
+        #: monotonic time of the last call's start or end (or of the creation): the idle reaper's clock
+        self.last_active = time.monotonic()
         self.started_at: float | None = None  # monotonic, when RUNNING
         self.rss_bytes = 0
         self.cpu_percent = 0.0
@@ -69,6 +74,15 @@ class Instance:
 
     last_pid: int | None = None
 
+    def idle_s(self, now: float | None = None) -> float:
+        """Seconds since the last call began or ended (or the start); 0 while a call runs or waits, or it starts."""
+        if self.waiting or self.state == State.STARTING:
+            return 0.0
+        return max(0.0, (now or time.monotonic()) - self.last_active)
+
+    def touch(self) -> None:
+        self.last_active = time.monotonic()
+
     def describe(self) -> dict[str, Any]:
         now = time.monotonic()
         last_hb = self.conn.last_heartbeat if self.conn is not None and self.state == State.RUNNING else None
@@ -78,7 +92,8 @@ class Instance:
             "rss_bytes": self.rss_bytes, "cpu_percent": self.cpu_percent,
             "uptime_s": (now - self.started_at) if self.started_at is not None and self.state == State.RUNNING else 0.0,
             "last_heartbeat_age_s": (now - last_hb) if last_hb is not None else None,
-            "queued_calls": self.waiting, "config": self.config, "created": self.created, "last_exit": self.last_exit,
+            "queued_calls": self.waiting, "idle_s": round(self.idle_s(now), 3), "config": self.config,
+            "created": self.created, "last_exit": self.last_exit,
         }
 
     def event(self, kind: str, reason: str) -> None:
@@ -280,6 +295,7 @@ class Instance:
             raise QueueFull(f"expected at most {self.settings.queue_limit} queued calls on instance {self.id}, "
                             "got one more")
         deadline = time.monotonic() + timeout
+        self.last_active = deadline - timeout
         self.waiting += 1
         try:
             try:
@@ -296,6 +312,7 @@ class Instance:
                 self.call_lock.release()
         finally:
             self.waiting -= 1
+            self.last_active = time.monotonic()
 
     async def _call_locked(self, command: str, args: dict[str, Any], generation: int | None,
                            deadline: float, timeout: float) -> tuple[Any, int, str | None]:
@@ -304,7 +321,8 @@ class Instance:
                 with contextlib.suppress(TimeoutError):
                     await asyncio.wait_for(self.running.wait(), max(0.0, deadline - time.monotonic()))
             if self.state != State.RUNNING:
-                raise NotRunning(f"expected instance {self.id} RUNNING, got {self.state.value}",
+                why = f" ({self.last_exit})" if self.last_exit else ""
+                raise NotRunning(f"expected instance {self.id} RUNNING, got {self.state.value}{why}",
                                  extra={"generation": self.generation, "state": self.state.value})
         if generation is not None and generation != self.generation:
             raise StaleGeneration(self.id, self.generation, generation)

@@ -7,6 +7,8 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field
 
 SESSION_PATTERN = r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}$"
+#: the header that carries an instance's lease (``api/access.py``)
+LEASE_HEADER = "X-Deepbuilder-Lease"
 
 
 class InstanceCreate(BaseModel):
@@ -30,9 +32,17 @@ class InstanceOut(BaseModel):
     uptime_s: float
     last_heartbeat_age_s: float | None
     queued_calls: int
+    idle_s: float = Field(description="seconds since a call last began or ended (0 while one runs); the manager "
+                          "stops an instance idle over idle_timeout_s")
     config: dict[str, Any]
     created: float = Field(description="unix time")
     last_exit: str | None
+
+
+class InstanceCreated(InstanceOut):
+    lease: str = Field(description=f"the secret that lets its holder call, restart and delete the instance: send it "
+                       f"as '{LEASE_HEADER}: <lease>'. Only POST /instances answers it (to the creator, and on "
+                       "reuse to a request with that lease or the admin token); no GET route shows it")
 
 
 class InstancesOut(BaseModel):
@@ -45,8 +55,9 @@ class CallRequest(BaseModel):
     args: dict[str, Any] = Field(default_factory=dict)
     generation: int | None = Field(default=None, ge=1, description="the generation the client's episode started on")
     timeout_s: float | None = Field(
-        default=None, ge=0.01, description="per-call timeout in seconds (at least 0.01: a call that overruns it ends "
-        "the worker); the manager's default if absent")
+        default=None, ge=0.01, description="per-call timeout in seconds; a call that overruns it ends the worker. "
+        "The manager's default (call_timeout_s, 60 s) if absent; never below min_call_timeout_s (1 s, 422); below "
+        "the default only with the admin token (403)")
 
 
 class CallReply(BaseModel):

@@ -1,20 +1,29 @@
-"""The supervisor: the table of instances, capacity, reuse by session, the watchdog loop,
-leftover clean-up on start and a clean stop (no worker left behind)."""
+"""The supervisor: the table of instances, capacity, reuse by session, the watchdog loop and idle reaper,
+leftover clean-up on start (saying when the previous manager stopped uncleanly) and a clean stop (no worker
+left behind)."""
 
 from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 import logging
+import os
 import time
 import uuid
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
 from typing import Any
+
+import psutil
 
 from instance_manager.config import Settings
 from instance_manager.errors import CapacityExceeded, ConfigMismatch
 from instance_manager.events import EventLog
 from instance_manager.instance import Instance
 from instance_manager.lifecycle import LIVE, State
+from instance_manager.models import LEASE_HEADER
 from services.errors import InvalidInput, NotFound
 from services.process import end_leftovers
 from services.worker.scenes import BUILTIN_SCENES, load_scene_class, resolve
@@ -31,14 +40,30 @@ class Supervisor:
         self.instances: dict[str, Instance] = {}
         self._create_lock = asyncio.Lock()
         self._watchdog: asyncio.Task[None] | None = None
+        self._reaping: set[str] = set()
+
+    @property
+    def _marker(self) -> Path:
+        """Written at start, removed at a clean stop: found at start, it tells of an unclean stop."""
+        return self.settings.run_dir / "manager.json"
 
     # ------------------------------------------------------------------ life of the manager
     async def startup(self) -> None:
         for d in (self.settings.run_dir, self.settings.sessions_dir, self.settings.logs_dir):
             d.mkdir(parents=True, exist_ok=True)
+        previous = self._read_marker()
+        pid_files = len(list(self.settings.run_dir.glob("*.pid")))
         left = await asyncio.to_thread(end_leftovers, self.settings.run_dir)
         if left:
             self.events.add("leftovers", f"ended {len(left)} worker(s) left by an earlier manager", pids=left)
+        if previous is not None:
+            since = datetime.fromtimestamp(float(previous.get("started", 0)), UTC).isoformat(timespec="seconds")
+            reason = (f"started after an unclean stop of the previous manager (pid {previous.get('pid')}, started "
+                      f"{since}); ended {len(left)} leftover worker(s), {max(0, pid_files - len(left))} more had "
+                      "ended with it")
+            logger.warning("%s", reason)
+            self.events.add("unclean_restart", reason, previous_pid=previous.get("pid"), pids=left)
+        self._marker.write_text(json.dumps({"pid": os.getpid(), "started": time.time()}))
         self._watchdog = asyncio.get_running_loop().create_task(self._watch_loop())
 
     async def shutdown(self) -> None:
@@ -48,6 +73,21 @@ class Supervisor:
                 await self._watchdog
         await asyncio.gather(*(inst.stop("manager stopping") for inst in self.instances.values()),
                              return_exceptions=True)
+        self._marker.unlink(missing_ok=True)
+
+    def _read_marker(self) -> dict[str, Any] | None:
+        """The previous manager's marker when it did not stop cleanly (it is gone and left its marker)."""
+        try:
+            data = json.loads(self._marker.read_text())
+            pid = int(data["pid"])
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
+        if pid != os.getpid():
+            with contextlib.suppress(psutil.Error):
+                if psutil.Process(pid).status() != psutil.STATUS_ZOMBIE:
+                    logger.warning("the manager marker names pid %d, which is alive: two managers on %s?", pid,
+                                   self.settings.run_dir)
+        return dict(data)
 
     async def _watch_loop(self) -> None:
         interval = self.settings.watchdog_interval_s
@@ -63,6 +103,27 @@ class Supervisor:
                 if verdict is not None:
                     kind, reason = verdict
                     asyncio.get_running_loop().create_task(inst.replace(reason, kind))
+                elif self._idle_too_long(inst, now):
+                    self._reaping.add(inst.id)
+                    asyncio.get_running_loop().create_task(self._reap(inst, inst.idle_s(now)))
+
+    def _idle_too_long(self, inst: Instance, now: float) -> bool:
+        limit = self.settings.idle_timeout_s
+        return bool(limit) and inst.state in LIVE and inst.id not in self._reaping and inst.idle_s(now) > limit
+
+    async def _reap(self, inst: Instance, idle: float) -> None:
+        """Stop an instance that had no call for ``idle_timeout_s``; it stays listed as EXITED, saying why."""
+        limit = self.settings.idle_timeout_s
+        try:
+            await inst.stop(f"idle for {idle:.0f} s, over idle_timeout_s = {limit:g} s")
+            inst.last_exit = f"reaped after {idle:.0f} s without a call (idle_timeout_s = {limit:g} s)"
+            self.events.add("idle_reaped", f"stopped after {idle:.1f} s without a call (idle_timeout_s = {limit:g})",
+                            instance=inst.id, session=inst.session, scene=inst.scene_name, idle_s=round(idle, 1),
+                            state=inst.state.value)
+        except Exception:
+            logger.exception("reaping idle instance %s failed", inst.id)
+        finally:
+            self._reaping.discard(inst.id)
 
     # ------------------------------------------------------------------ scenes
     def scene_class(self, name: str) -> type[Scene]:
@@ -95,16 +156,38 @@ class Supervisor:
         s = self.settings
         live = [i for i in self.instances.values() if i.state in LIVE]
         if len(live) >= s.max_instances:
-            raise CapacityExceeded(f"instance limit reached: expected at most {s.max_instances} live instances "
-                                   f"(max_instances), got {len(live)} already")
+            self._full(live, f"instance limit reached: expected at most {s.max_instances} live instances "
+                             f"(max_instances), got {len(live)} already")
         used = sum(i.rss_bytes for i in live) / 2**20
         if used + s.worker_rss_estimate_mb > s.memory_budget_mb:
-            raise CapacityExceeded(f"memory budget reached: workers use {used:.0f} MB, a new one needs about "
-                                   f"{s.worker_rss_estimate_mb:.0f} MB, budget {s.memory_budget_mb:.0f} MB "
-                                   "(memory_budget_mb)")
+            self._full(live, f"memory budget reached: workers use {used:.0f} MB, a new one needs about "
+                             f"{s.worker_rss_estimate_mb:.0f} MB, budget {s.memory_budget_mb:.0f} MB "
+                             "(memory_budget_mb)")
 
-    async def create(self, session: str, scene: str, config: dict[str, Any]) -> tuple[Instance, bool]:
-        """Start an instance, or return the session's live one of that scene: ``(instance, created)``."""
+    def _full(self, live: list[Instance], what: str) -> None:
+        """503 naming the sessions that hold the slots and how to free them (text and ``holders``/``free``)."""
+        now = time.monotonic()
+        holders = [{"session": i.session, "instance": i.id, "scene": i.scene_name, "state": i.state.value,
+                    "idle_s": round(i.idle_s(now), 1), "created": i.created, "rss_mb": round(i.rss_bytes / 2**20, 1)}
+                   for i in sorted(live, key=lambda i: i.created)]
+        limit = self.settings.idle_timeout_s
+        reaper = (f"instances without a call for idle_timeout_s = {limit:g} s are stopped by the manager" if limit
+                  else "the idle reaper is off (idle_timeout_s = 0; DEEPBUILDER_MANAGER_IDLE_TIMEOUT_S sets it)")
+        free = [f"DELETE /instances/{{id}} with that instance's lease ('{LEASE_HEADER}: <lease>') or the admin "
+                "token ('Authorization: Bearer <DEEPBUILDER_TOKEN>')",
+                "DELETE /instances with the admin token ends every instance", reaper]
+        held = "; ".join(
+            f"session {h['session']!r} (instance {h['instance']}, {h['state']}, idle {h['idle_s']:.0f} s, created "
+            f"{datetime.fromtimestamp(float(h['created']), UTC).isoformat(timespec='seconds')})" for h in holders)
+        raise CapacityExceeded(f"{what}. Held by: {held or 'none'}. To free a slot: {'; '.join(free)}",
+                               extra={"holders": holders, "free": free})
+
+    async def create(self, session: str, scene: str, config: dict[str, Any],
+                     may_reuse: Callable[[Instance], None] | None = None) -> tuple[Instance, bool]:
+        """Start an instance, or return the session's live one of that scene: ``(instance, created)``.
+
+        ``may_reuse`` is called with the live instance before it is returned (and before its config is
+        compared): it raises when the request may not have it."""
         cls = self.scene_class(scene)
         try:
             checked = cls.Config.model_validate(config).model_dump(mode="json")
@@ -117,6 +200,9 @@ class Supervisor:
                 inst = self._register(session, scene, cls, checked)
         if live is not None or inst is None:
             assert live is not None
+            if may_reuse is not None:
+                may_reuse(live)
+            live.touch()
             if live.config != checked:
                 raise ConfigMismatch(
                     f"session {session!r} already has instance {live.id} of {scene!r} with config "
@@ -126,6 +212,7 @@ class Supervisor:
                     await asyncio.wait_for(live.running.wait(), self.settings.start_timeout_s)
             return live, False
         await inst.start()
+        inst.touch()  # idle from here: its start (seconds on a busy machine) is no idle time
         return inst, True
 
     def _live_of(self, session: str, scene: str) -> Instance | None:

@@ -31,6 +31,7 @@ def _die_with_parent() -> None:
     set_parent_death_signal(signal.SIGTERM)
 TOKEN = "test-token"
 AUTH = {"Authorization": f"Bearer {TOKEN}"}
+LEASE = "X-Deepbuilder-Lease"
 
 FAST = {
     "HEARTBEAT_INTERVAL_S": "0.05",
@@ -43,6 +44,7 @@ FAST = {
     "STOP_GRACE_S": "1.0",
     "WORKER_RSS_LIMIT_MB": "400",
     "MAX_INSTANCES": "4",
+    "MIN_CALL_TIMEOUT_S": "0.1",  # the hang test's 0.5 s (with the admin token: below the default)
 }
 
 
@@ -62,6 +64,8 @@ class Manager:
                                          stdout=log, stderr=log, start_new_session=True, preexec_fn=_die_with_parent)
         self.url = f"http://127.0.0.1:{self.port}"
         self.client = httpx.Client(base_url=self.url, timeout=30)
+        #: instance id -> lease, of the instances this helper started
+        self.leases: dict[str, str] = {}
         deadline = time.monotonic() + 20
         while True:
             try:
@@ -90,10 +94,24 @@ class Manager:
     def start(self, session: str, scene: str = "crashy", config: dict[str, Any] | None = None) -> dict[str, Any]:
         r = self.client.post("/instances", json={"session": session, "scene": scene, "config": config or {}})
         assert r.status_code in (200, 201), r.text
-        return dict(r.json())
+        return self.remember(r)
 
-    def call(self, iid: str, command: str, args: dict[str, Any] | None = None, **extra: Any) -> httpx.Response:
-        return self.client.post(f"/instances/{iid}/call", json={"command": command, "args": args or {}, **extra})
+    def remember(self, r: httpx.Response) -> dict[str, Any]:
+        """A ``POST /instances`` reply: keep its lease for :meth:`call` and :meth:`lease`."""
+        info = dict(r.json())
+        self.leases[info["id"]] = info["lease"]
+        return info
+
+    def lease(self, iid: str) -> dict[str, str]:
+        return {LEASE: self.leases[iid]}
+
+    def call(self, iid: str, command: str, args: dict[str, Any] | None = None, *,
+             headers: dict[str, str] | None = None, **extra: Any) -> httpx.Response:
+        """A call with the instance's lease (when this helper started it), or with ``headers`` instead."""
+        if headers is None:
+            headers = self.lease(iid) if iid in self.leases else {}
+        return self.client.post(f"/instances/{iid}/call", json={"command": command, "args": args or {}, **extra},
+                                headers=headers)
 
     def wait_for(self, iid: str, pred: Any, timeout: float = 10.0) -> dict[str, Any]:
         deadline = time.monotonic() + timeout

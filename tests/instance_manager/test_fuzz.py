@@ -27,7 +27,7 @@ from instance_manager.main import create_app
 from services.worker.scenes.base import Scene
 from services.worker.scenes.block_drop import BlockDropScene
 from services.worker.scenes.block_stacking import BlockStackingScene
-from tests.instance_manager.conftest import AUTH, Manager
+from tests.instance_manager.conftest import AUTH, LEASE, Manager
 from tests.support.fuzz import CHECKS, cases, check_reply, deterministic, operations
 
 SPEC = create_app(Settings()).openapi()
@@ -95,9 +95,12 @@ def test_route_never_5xx_and_answers_as_documented(operation: schemathesis.APIOp
     @given(case=operation.as_strategy(generation_mode=mode), real_id=st.booleans())
     @deterministic(EXAMPLES_PER_ROUTE)
     def fuzz(case: schemathesis.Case, real_id: bool) -> None:
+        headers = None
         if real_id and case.path_parameters and "instance_id" in case.path_parameters:
             case.path_parameters["instance_id"] = target["id"]
-        check_reply(case, case.call(base_url=manager.url, timeout=30))
+            if operation.path == CALL_PATH:  # the call gets the lease; restart, delete, clear get 403 (no lease)
+                headers = {LEASE: target["lease"]}
+        check_reply(case, case.call(base_url=manager.url, timeout=30, headers=headers))
 
     fuzz()
     _still_the_same_worker(manager, target)
@@ -108,15 +111,20 @@ def test_route_never_5xx_and_answers_as_documented(operation: schemathesis.APIOp
 def test_scene_commands_with_fuzzed_args_never_5xx(scene: str, mode: GenerationMode, manager: Manager,
                                                    target: dict[str, Any], stacking: dict[str, Any]) -> None:
     info = target if scene == "block_drop" else stacking
+    statuses: set[int] = set()
 
     @given(case=CALL_OPS[scene].as_strategy(generation_mode=mode))
     @deterministic(CALL_EXAMPLES)
     def fuzz(case: schemathesis.Case) -> None:
         case.path_parameters = {"instance_id": info["id"]}
         checks = CHECKS if mode is GenerationMode.NEGATIVE else CHECKS[:3]  # valid args may still be refused
-        check_reply(case, case.call(base_url=manager.url, timeout=60), checks=checks)
+        reply = case.call(base_url=manager.url, timeout=60, headers={LEASE: info["lease"]})
+        statuses.add(reply.status_code)
+        check_reply(case, reply, checks=checks)
 
     fuzz()
+    assert 403 not in statuses, "the lease must let the fuzzed calls reach the scene"
+    assert mode is GenerationMode.NEGATIVE or 200 in statuses, statuses
     _still_the_same_worker(manager, info)
 
 
@@ -149,7 +157,7 @@ def test_scene_commands_with_fuzzed_args_never_5xx(scene: str, mode: GenerationM
 def test_malformed_and_huge_call_bodies_get_4xx(content: bytes, status: int, code: str, manager: Manager,
                                                 target: dict[str, Any]) -> None:
     r = manager.client.post(f"/instances/{target['id']}/call", content=content,
-                            headers={"content-type": "application/json"})
+                            headers={"content-type": "application/json", **manager.lease(target["id"])})
     assert r.status_code == status, r.text[:300]
     assert r.json()["error"] == code and r.json()["detail"]
     _still_the_same_worker(manager, target)
@@ -173,7 +181,7 @@ def test_body_without_length_header_is_limited(manager: Manager, target: dict[st
             yield b" " * 2**20
 
     r = manager.client.post(f"/instances/{target['id']}/call", content=chunks(),
-                            headers={"content-type": "application/json"})
+                            headers={"content-type": "application/json", **manager.lease(target["id"])})
     assert r.status_code == 413 and r.json()["error"] == "payload_too_large"
     _still_the_same_worker(manager, target)
 

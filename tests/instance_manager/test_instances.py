@@ -10,7 +10,7 @@ from typing import Any
 import psutil
 import pytest
 
-from tests.instance_manager.conftest import AUTH, Manager
+from tests.instance_manager.conftest import AUTH, LEASE, Manager
 
 
 @pytest.fixture(autouse=True)
@@ -34,8 +34,9 @@ def test_scenes_lists_builtin_and_test_scenes_with_schemas(manager: Manager) -> 
 def test_start_returns_running_instance_with_live_pid(manager: Manager) -> None:
     r = manager.client.post("/instances", json={"session": "s-start", "scene": "crashy"})
     assert r.status_code == 201
-    info = r.json()
+    info = manager.remember(r)
     assert info["state"] == "RUNNING" and info["generation"] == 1 and info["restarts"] == 0
+    assert isinstance(info["lease"], str) and len(info["lease"]) >= 32
     assert psutil.pid_exists(info["pid"])
     assert info["pid"] in manager.worker_pids()
     got = manager.call(info["id"], "echo", {"value": [1, 2.5, "x"]})
@@ -53,29 +54,54 @@ def test_list_and_get_show_state_and_resources(manager: Manager) -> None:
     info = manager.wait_for(a["id"], lambda i: i["rss_bytes"] > 0 and i["last_heartbeat_age_s"] is not None
                             and i["last_heartbeat_age_s"] < 0.75)
     assert info["session"] == "s-list-a" and info["scene"] == "crashy" and info["uptime_s"] > 0
+    assert "lease" not in info and all("lease" not in i for i in listed.values())
     assert manager.client.get("/instances/nope").status_code == 404
 
 
-def test_same_session_and_scene_reuses_the_live_instance(manager: Manager) -> None:
-    first = manager.client.post("/instances", json={"session": "s-reuse", "scene": "crashy"})
-    again = manager.client.post("/instances", json={"session": "s-reuse", "scene": "crashy"})
-    assert first.status_code == 201 and again.status_code == 200
+def test_same_session_and_scene_reuses_the_live_instance_for_its_holder(manager: Manager) -> None:
+    body = {"session": "s-reuse", "scene": "crashy"}
+    first = manager.client.post("/instances", json=body)
+    assert first.status_code == 201
+    lease = {LEASE: first.json()["lease"]}
+    again = manager.client.post("/instances", json=body, headers=lease)
+    assert again.status_code == 200
     assert again.json()["id"] == first.json()["id"] and again.json()["pid"] == first.json()["pid"]
+    assert again.json()["lease"] == first.json()["lease"]
+    admin = manager.client.post("/instances", json=body, headers=AUTH)
+    assert admin.status_code == 200 and admin.json()["lease"] == first.json()["lease"]
+    # someone else (no lease, a wrong one): the session is held; the reply says how to free it, never the lease
+    for headers in ({}, {LEASE: "not-the-lease"}):
+        held = manager.client.post("/instances", json=body, headers=headers)
+        assert held.status_code == 403 and held.json()["error"] == "session_held", held.text
+        assert held.json()["instance"] == first.json()["id"] and first.json()["lease"] not in held.text
+        for words in ("held", "not known", LEASE, f"DELETE /instances/{first.json()['id']}", "DEEPBUILDER_TOKEN",
+                      "idle_timeout_s"):
+            assert words in held.json()["detail"], (words, held.json()["detail"])
+    wrong_token = manager.client.post("/instances", json=body, headers={"Authorization": "Bearer bad"})
+    assert wrong_token.status_code == 401
     other = manager.client.post("/instances", json={"session": "s-reuse", "scene": "block_drop"})
     assert other.status_code == 201 and other.json()["id"] != first.json()["id"]
-    clash = manager.client.post("/instances", json={"session": "s-reuse", "scene": "crashy",
-                                                    "config": {"label": "different"}})
+    assert other.json()["lease"] != first.json()["lease"]
+    clash = manager.client.post("/instances", json={**body, "config": {"label": "different"}}, headers=lease)
     assert clash.status_code == 409 and clash.json()["error"] == "config_mismatch"
 
 
-def test_kill_one_needs_token_and_ends_the_process(manager: Manager) -> None:
-    info = manager.start("s-kill")
-    assert manager.client.delete(f"/instances/{info['id']}").status_code == 401
-    assert manager.client.delete(f"/instances/{info['id']}", headers={"Authorization": "Bearer bad"}).status_code == 401
-    r = manager.client.delete(f"/instances/{info['id']}", headers=AUTH)
+@pytest.mark.parametrize("holder", ["lease", "token"])
+def test_kill_one_needs_its_lease_or_the_token_and_ends_the_process(manager: Manager, holder: str) -> None:
+    info = manager.start(f"s-kill-{holder}")
+    other = manager.start(f"s-kill-other-{holder}")
+    url = f"/instances/{info['id']}"
+    none = manager.client.delete(url)
+    assert none.status_code == 403 and none.json()["error"] == "lease_required"
+    assert LEASE in none.json()["detail"] and "Authorization: Bearer" in none.json()["detail"]
+    wrong = manager.client.delete(url, headers=manager.lease(other["id"]))  # another instance's lease
+    assert wrong.status_code == 403 and wrong.json()["error"] == "wrong_lease"
+    assert manager.client.delete(url, headers={"Authorization": "Bearer bad"}).status_code == 401
+    assert manager.client.get(url).json()["state"] == "RUNNING"
+    r = manager.client.delete(url, headers=manager.lease(info["id"]) if holder == "lease" else AUTH)
     assert r.status_code == 200 and r.json()["state"] == "EXITED"
     assert info["pid"] not in manager.worker_pids()
-    assert manager.client.get(f"/instances/{info['id']}").status_code == 404
+    assert manager.client.get(url).status_code == 404
     assert any(e["kind"] == "exited" for e in manager.events(info["id"]))
 
 
@@ -91,15 +117,16 @@ def test_kill_all_ends_every_worker(manager: Manager) -> None:
 def test_restart_gives_a_fresh_process_and_the_old_generation_gets_409(manager: Manager) -> None:
     info = manager.start("s-restart")
     manager.call(info["id"], "echo")
-    assert manager.client.post(f"/instances/{info['id']}/restart").status_code == 401
-    r = manager.client.post(f"/instances/{info['id']}/restart", headers=AUTH)
+    assert manager.client.post(f"/instances/{info['id']}/restart").status_code == 403
+    assert manager.client.post(f"/instances/{info['id']}/restart", headers=AUTH).status_code == 200
+    r = manager.client.post(f"/instances/{info['id']}/restart", headers=manager.lease(info["id"]))
     assert r.status_code == 200
     new = r.json()
-    assert new["state"] == "RUNNING" and new["generation"] == 2 and new["restarts"] == 1
+    assert new["state"] == "RUNNING" and new["generation"] == 3 and new["restarts"] == 2
     assert new["pid"] != info["pid"] and not psutil.pid_exists(info["pid"])
     stale = manager.call(info["id"], "echo", generation=1)
-    assert stale.status_code == 409 and stale.json()["generation"] == 2
-    fresh = manager.call(info["id"], "echo", generation=2)
+    assert stale.status_code == 409 and stale.json()["generation"] == 3
+    fresh = manager.call(info["id"], "echo", generation=3)
     assert fresh.status_code == 200 and fresh.json()["content"]["calls"] == 1  # a fresh world
 
 
@@ -136,7 +163,10 @@ def test_bad_create_bodies_get_4xx(manager: Manager, body: dict[str, object], st
 def test_bad_calls_get_4xx_and_break_nothing(manager: Manager) -> None:
     info = manager.start("s-badcall")
     iid = info["id"]
-    post = manager.client.post
+
+    def post(path: str, **kw: Any) -> Any:
+        return manager.client.post(path, headers=manager.lease(iid), **kw)
+
     cases = [
         (post(f"/instances/{iid}/call", content=b"{not json"), 422, "malformed_json"),
         (post(f"/instances/{iid}/call", content=b"[1, 2]"), 422, "validation_error"),
@@ -179,7 +209,8 @@ def test_block_drop_through_the_manager_and_images_zip(manager: Manager) -> None
     with zipfile.ZipFile(io.BytesIO(z.content)) as zf:
         assert sorted(zf.namelist()) == ["a.png", "b.png"]
         assert zf.read("a.png")[:8] == b"\x89PNG\r\n\x1a\n"
-    z = manager.client.get(f"/instances/{iid}/images", params={"clear": True})
+    assert manager.client.get(f"/instances/{iid}/images", params={"clear": True}).status_code == 403
+    z = manager.client.get(f"/instances/{iid}/images", params={"clear": True}, headers=manager.lease(iid))
     assert len(zipfile.ZipFile(io.BytesIO(z.content)).namelist()) == 2
     z = manager.client.get(f"/instances/{iid}/images")
     assert zipfile.ZipFile(io.BytesIO(z.content)).namelist() == []
@@ -202,15 +233,19 @@ def test_call_fast_path_answers_like_fastapis_router(manager: Manager, fresh_man
     bodies: list[Any] = [
         {"command": "echo", "args": {"value": [1, "x"]}}, {"command": "nope"}, {"command": "echo", "args": {"z": 1}},
         {"command": "echo", "generation": 7}, {"command": "boom"}, b"{bad", b"[]", {"command": "echo", "timeout_s": 0},
+        {"command": "echo", "timeout_s": 0.05}, {"command": "echo", "timeout_s": 0.5},
     ]
     answers = []
     for m in (manager, plain):
         iid = m.start("s-fast")["id"]
         got = []
-        for body in [*bodies, None]:
+        lease = {"x-request-id": "rid-1", **m.lease(iid)}
+        credentials = [lease] * (len(bodies) + 1) + [{"x-request-id": "rid-1"}, {"x-request-id": "rid-1", LEASE: "x"},
+                                                       {"x-request-id": "rid-1", "Authorization": "Bearer bad"}]
+        for body, headers in zip([*bodies, None, *bodies[:3]], credentials, strict=True):
             path = f"/instances/{iid if body is not None else 'unknown'}/call"
             kw: dict[str, Any] = {"content": body} if isinstance(body, bytes) else {"json": body or {"command": "x"}}
-            r = m.client.post(path, headers={"x-request-id": "rid-1"}, **kw)
+            r = m.client.post(path, headers=headers, **kw)
             reply = r.json()
             reply.pop("id", None)
             if isinstance(reply.get("content"), dict):
@@ -226,4 +261,6 @@ def test_call_fast_path_answers_like_fastapis_router(manager: Manager, fresh_man
         answers.append(got)
         m.client.delete("/instances", headers=AUTH)
     assert answers[0] == answers[1]
-    assert [a[0] for a in answers[0]] == [200, 404, 422, 409, 502, 422, 422, 422, 404]
+    assert [a[0] for a in answers[0]] == [200, 404, 422, 409, 502, 422, 422, 422, 422, 403, 404, 403, 403, 401]
+    assert [a[2]["error"] for a in answers[0][8:10]] == ["timeout_too_short", "short_timeout_needs_token"]
+    assert [a[2]["error"] for a in answers[0][11:13]] == ["lease_required", "wrong_lease"]

@@ -63,3 +63,30 @@ def test_new_manager_ends_workers_left_in_its_run_dir(tmp_path: Path) -> None:
             s.sock.close()
             s.proc.kill()
             s.proc.wait(5)
+
+
+def test_restart_after_kill_9_says_so_in_events_and_a_clean_one_does_not(tmp_path: Path) -> None:
+    data = tmp_path / "mgr"
+    first = Manager(data)
+    pids = [first.start(f"s-unclean-{k}")["pid"] for k in range(2)]
+    old_pid = first.proc.pid
+    first.stop(signal.SIGKILL)
+    second = Manager(data)
+    try:
+        unclean = [e for e in second.events() if e["kind"] == "unclean_restart"]
+        assert len(unclean) == 1, second.events()
+        assert unclean[0]["previous_pid"] == old_pid
+        reason = unclean[0]["reason"]
+        assert "unclean stop of the previous manager" in reason and f"pid {old_pid}" in reason
+        # the workers died with their manager (or were ended now): either way both are counted, none is left
+        assert "ended" in reason and f"{len(unclean[0]['pids'])} leftover worker(s), " \
+            f"{2 - len(unclean[0]['pids'])} more had ended with it" in reason, reason
+        assert _gone(pids)
+        assert "unclean stop" in second.log.read_text()
+    finally:
+        assert second.stop() in (0, -signal.SIGTERM)
+    third = Manager(data)
+    try:
+        assert not [e for e in third.events() if e["kind"] in ("unclean_restart", "leftovers")], third.events()
+    finally:
+        third.stop()

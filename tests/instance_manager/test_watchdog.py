@@ -60,7 +60,7 @@ def test_hung_call_times_out_with_504_and_worker_is_replaced(fresh_manager: Any)
     m: Manager = fresh_manager()
     info = m.start("s-hang")
     t0 = time.monotonic()
-    r = m.call(info["id"], "hang", {"seconds": 30}, timeout_s=0.5)
+    r = m.call(info["id"], "hang", {"seconds": 30}, timeout_s=0.5, headers=AUTH)  # below the default: admin only
     assert r.status_code == 504 and r.json()["error"] == "call_timeout"
     assert time.monotonic() - t0 < 20  # well before the 30 s the command would sleep
     m.wait_for(info["id"], lambda i: i["state"] == "RUNNING" and i["generation"] == 2)
@@ -92,7 +92,7 @@ def test_crash_loop_goes_fatal_after_max_failures(fresh_manager: Any) -> None:
     m: Manager = fresh_manager(max_failures=3)
     r = m.client.post("/instances", json={"session": "s-loop", "scene": "broken_start"})
     assert r.status_code == 201
-    info = m.wait_for(r.json()["id"], lambda i: i["state"] == "FATAL")
+    info = m.wait_for(m.remember(r)["id"], lambda i: i["state"] == "FATAL")
     assert info["failures"] == 3 and info["generation"] == 3 and info["pid"] is None
     kinds = _kinds(m, info["id"])
     assert kinds.count("starting") == 3 and kinds.count("backoff") == 2 and kinds[-1] == "fatal"
@@ -108,7 +108,7 @@ def test_one_call_at_a_time_per_instance_and_full_queue_is_429(fresh_manager: An
     results: dict[str, list[httpx.Response]] = {a["id"]: [], b["id"]: []}
 
     def slow(iid: str) -> None:
-        with httpx.Client(base_url=m.url, timeout=30) as c:
+        with httpx.Client(base_url=m.url, timeout=30, headers=m.lease(iid)) as c:
             results[iid].append(c.post(f"/instances/{iid}/call", json={"command": "hang", "args": {"seconds": 0.6}}))
 
     threads = [threading.Thread(target=slow, args=(a["id"],)) for _ in range(2)]
@@ -129,12 +129,23 @@ def test_one_call_at_a_time_per_instance_and_full_queue_is_429(fresh_manager: An
     assert any(b1 < end and b2 > start for start, end in (a1, a2))
 
 
-def test_capacity_limits_answer_503_saying_which(fresh_manager: Any) -> None:
+def test_capacity_limits_answer_503_saying_which_sessions_hold_the_slots(fresh_manager: Any) -> None:
     m: Manager = fresh_manager(max_instances=2)
-    m.start("s-cap-1")
-    m.start("s-cap-2")
+    held = [m.start("s-cap-1"), m.start("s-cap-2")]
+    time.sleep(0.3)
     r = m.client.post("/instances", json={"session": "s-cap-3", "scene": "crashy"})
     assert r.status_code == 503 and "max_instances" in r.json()["detail"]
+    body = r.json()
+    assert [(h["session"], h["instance"], h["state"]) for h in body["holders"]] == \
+        [(i["session"], i["id"], "RUNNING") for i in held]
+    assert all(h["idle_s"] >= 0.3 and h["created"] == i["created"] for h, i in zip(body["holders"], held, strict=True))
+    for words in ("'s-cap-1'", "'s-cap-2'", held[0]["id"], "idle", "DELETE /instances/{id}", "X-Deepbuilder-Lease",
+                  "DELETE /instances with the admin token", "idle_timeout_s = 1800"):
+        assert words in body["detail"], (words, body["detail"])
+    assert len(body["free"]) == 3 and not any(i["lease"] in r.text for i in held)
+    # freed with its lease, the slot takes the new session
+    assert m.client.delete(f"/instances/{held[0]['id']}", headers=m.lease(held[0]["id"])).status_code == 200
+    assert m.client.post("/instances", json={"session": "s-cap-3", "scene": "crashy"}).status_code == 201
     m.client.delete("/instances", headers=AUTH)
     m2: Manager = fresh_manager(memory_budget_mb=110, worker_rss_estimate_mb=100)
     first = m2.start("s-mem-1")
