@@ -26,7 +26,7 @@ import orjson
 from fastapi import APIRouter, FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.docs import get_redoc_html, get_swagger_ui_html, get_swagger_ui_oauth2_redirect_html
-from fastapi.responses import HTMLResponse, JSONResponse, PlainTextResponse
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, PlainTextResponse
 from fastapi.staticfiles import StaticFiles
 from prometheus_client import CONTENT_TYPE_LATEST, generate_latest
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -241,7 +241,8 @@ def _unique_operation_ids(app: FastAPI) -> None:
 
 def _add_docs(app: FastAPI) -> None:
     """``/docs`` and ``/redoc`` self-hosted, as FastAPI's "Self-hosting JavaScript and CSS for docs" describes:
-    every asset the two pages reference comes from ``/docs/assets`` (no CDN, no Google Fonts, no validator)."""
+    every asset the two pages reference comes from ``/docs/assets`` (no CDN, no Google Fonts, no validator);
+    ``/favicon.ico`` too."""
     app.mount(DOCS_ASSETS_URL, StaticFiles(directory=DOCS_ASSETS), name="docs_assets")
     openapi_url = app.openapi_url or "/openapi.json"
     oauth2_redirect = app.swagger_ui_oauth2_redirect_url or "/docs/oauth2-redirect"
@@ -261,6 +262,10 @@ def _add_docs(app: FastAPI) -> None:
     @app.get(oauth2_redirect, include_in_schema=False)
     async def swagger_ui_redirect() -> HTMLResponse:
         return get_swagger_ui_oauth2_redirect_html()
+
+    @app.get("/favicon.ico", include_in_schema=False)  # what browsers ask every page for (a 404 otherwise)
+    async def favicon() -> FileResponse:
+        return FileResponse(DOCS_ASSETS / "favicon.png", media_type="image/png")
 
     @app.get("/redoc", include_in_schema=False)
     async def redoc(request: Request) -> HTMLResponse:

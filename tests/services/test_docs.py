@@ -64,9 +64,14 @@ def test_oauth2_redirect_page_is_local(service: tuple[str, str]) -> None:
     assert r.status_code == 200 and "https://" not in r.text
 
 
+def test_favicon_is_served(service: tuple[str, str]) -> None:
+    r = httpx.get(service[1] + "/favicon.ico", timeout=10)
+    assert r.status_code == 200 and r.headers["content-type"] == "image/png" and r.content[:4] == b"\x89PNG"
+
+
 def test_docs_routes_stay_out_of_the_spec(service: tuple[str, str]) -> None:
     paths = httpx.get(service[1] + "/openapi.json", timeout=10).json()["paths"]
-    assert not [p for p in paths if p.startswith(("/docs", "/redoc"))]
+    assert not [p for p in paths if p.startswith(("/docs", "/redoc", "/favicon"))]
 
 
 # --- a real browser, offline ----------------------------------------------------------------------------------------
