@@ -8,9 +8,10 @@ Examples::
     deepbuilder eval runs/sac --episodes 20
     deepbuilder plot SAC=runs/sac TD3=runs/td3 --out runs/curves.png
 
-``--env deepbuilder/BlockStacking-v0`` goes through the instance manager (``--manager-url``, token
-from ``--token`` or ``DEEPBUILDER_TOKEN``); the default, ``deepbuilder/BlockStackingLocal-v0``, runs the
-scene in-process.
+By default every session runs on the instance manager (``deepbuilder/BlockStacking-v0``, ``--manager-url``;
+start it with ``make up``); ``--local`` (``deepbuilder/BlockStackingLocal-v0``) runs the scene in this process.
+``reproduce`` runs in-process by default (a benchmark). Ctrl-C in ``train`` saves a checkpoint and says how to
+resume.
 """
 
 from __future__ import annotations
@@ -27,18 +28,58 @@ from services.logging import configure_logging
 
 logger = logging.getLogger(__name__)
 
-DEFAULT_ENV = "deepbuilder/BlockStackingLocal-v0"
+#: through the instance manager (the default: a thin client over HTTP) and in-process (``--local``)
+MANAGER_ENV = "deepbuilder/BlockStacking-v0"
+LOCAL_ENV = "deepbuilder/BlockStackingLocal-v0"
+DEFAULT_ENV = MANAGER_ENV
 
 
-def _env_args(p: argparse.ArgumentParser) -> None:
+class Formatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's default in its help, unless the help says it already or there is none (flags, None)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if "default" in text or action.default in (None, False, argparse.SUPPRESS):
+            return text
+        return super()._get_help_string(action)
+
+
+def _env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV) -> None:
     g = p.add_argument_group("environment")
-    g.add_argument("--env", default=DEFAULT_ENV, help="env id (see agent.envs.ENV_IDS)")
-    g.add_argument("--manager-url", default="http://127.0.0.1:8000")
-    g.add_argument("--token", default=None, help="bearer token (default: $DEEPBUILDER_TOKEN)")
-    g.add_argument("--config", default="{}", help="the scene's config as JSON")
-    g.add_argument("--screenshots", action="store_true", help="screenshot every action (off by default)")
-    g.add_argument("--obs-noise", type=float, default=None, help="std of the observation noise")
+    g.add_argument("--env", default=default_env,
+                   help=f"env id: {MANAGER_ENV} runs each session on the instance manager, {LOCAL_ENV} in this "
+                   "process (agent.envs.ENV_IDS)")
+    g.add_argument("--local", action="store_true", help=f"in-process, without the services (--env {LOCAL_ENV})")
+    g.add_argument("--manager-url", default="http://127.0.0.1:8000", help="the instance manager (make up starts it)")
+    g.add_argument("--token", default=None, help="admin bearer token (default: $DEEPBUILDER_TOKEN; not needed for "
+                   "your own sessions)")
+    g.add_argument("--config", default="{}", help="the scene's config as JSON, e.g. '{\"screenshots\": true}'")
+    g.add_argument("--screenshots", action="store_true", help="save a screenshot after every action (off: the "
+                   "images zip stays empty)")
+    g.add_argument("--obs-noise", type=float, default=None, help="std of the observation noise (default: the env's, "
+                   "0.01)")
     g.add_argument("--scene-target", default=None, help="in-process ids: another scene class, 'module:Class'")
+
+
+def require_manager(url: str) -> None:
+    """Exit with what to do when the instance manager does not answer at ``url``."""
+    import httpx
+
+    try:
+        httpx.get(url.rstrip("/") + "/healthz", timeout=3.0).raise_for_status()
+    except httpx.HTTPError as exc:
+        raise SystemExit(
+            f"deepbuilder: expected the instance manager at {url}, got no answer ({exc.__class__.__name__}: {exc}).\n"
+            f"  Start the platform in another shell with `make up` (or pass --manager-url), or run the scene in\n"
+            f"  this process without the services: add --local."
+        ) from None
+
+
+def reachable(kwargs: dict[str, Any]) -> dict[str, Any]:
+    """``kwargs`` of an env, after checking that the manager they name (if any) answers."""
+    if "manager_url" in kwargs:
+        require_manager(kwargs["manager_url"])
+    return kwargs
 
 
 def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
@@ -80,6 +121,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.plays is not None:
             cfg.plays = args.plays
         cfg.progress_bar = not args.no_progress
+        reachable(cfg.env_kwargs)
     else:
         algo, backend = args.algo or "sac", args.backend or "sb3"
         try:
@@ -91,7 +133,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             backend=cast(Backend, backend),
             run_dir=str(run_dir),
             env_id=args.env,
-            env_kwargs=env_kwargs(args),
+            env_kwargs=reachable(env_kwargs(args)),
             n_envs=args.n_envs,
             plays=args.plays if args.plays is not None else 3000,
             seed=args.seed,
@@ -109,6 +151,14 @@ def cmd_train(args: argparse.Namespace) -> int:
             progress_bar=not args.no_progress,
         )
     result = train(cfg, resume=args.resume)
+    again = f"deepbuilder train --resume --run-dir {run_dir}"
+    if result.get("budget_reached"):
+        print(f"{run_dir} already has {result['plays']} plays, its budget: nothing to train. To train on, raise the "
+              f"budget: {again} --plays {result['plays'] + 1000}")
+        return 0
+    if result.get("interrupted"):
+        print(f"interrupted at play {result['plays']} (checkpoint saved); resume with: {again}")
+        return 130
     print(json.dumps(result))
     return 0
 
@@ -121,7 +171,7 @@ def cmd_precollect(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     out = Path(args.out)
-    venv = make_vec_env(args.env, args.n_envs, env_kwargs(args), session=args.session, seed=args.seed)
+    venv = make_vec_env(args.env, args.n_envs, reachable(env_kwargs(args)), session=args.session, seed=args.seed)
     try:
         data, figures = collect_random(
             venv, args.plays, seed=args.seed, plays_csv=out.with_suffix(".plays.csv"), progress=not args.no_progress
@@ -136,12 +186,13 @@ def cmd_precollect(args: argparse.Namespace) -> int:
 def cmd_eval(args: argparse.Namespace) -> int:
     from agent.evaluate import evaluate, load_policy
 
-    model = None if args.random else load_policy(args.model, algo=args.algo)
-    env_id, kwargs = args.env, env_kwargs(args)
+    model = None if args.random else load_policy(args.model, algo=args.algo, backend=args.backend)
     run_json = Path(args.model) / "run.json" if args.model else None
-    if run_json is not None and run_json.exists() and not args.env_given:
+    if run_json is not None and run_json.exists() and not args.env_given:  # the run's own env
         run = json.loads(run_json.read_text())
-        env_id, kwargs = run["env_id"], run["env_kwargs"]
+        env_id, kwargs = run["env_id"], reachable(run["env_kwargs"])
+    else:
+        env_id, kwargs = args.env, reachable(env_kwargs(args))
     result = evaluate(model, env_id, kwargs, episodes=args.episodes, seed=args.seed, deterministic=not args.stochastic)
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=2))
@@ -159,7 +210,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         out=args.out, seeds=args.seeds, first_seed=args.first_seed, algos=list(args.algos), backend=args.backend,
         plays=args.plays, precollect_plays=args.precollect, eval_every=args.eval_every,
         eval_episodes=args.eval_episodes, random_episodes=args.random_episodes, env_id=args.env,
-        env_kwargs=env_kwargs(args) if args.env != DEFAULT_ENV or config else {}, jobs=args.jobs,
+        env_kwargs=reachable(env_kwargs(args)) if args.env != LOCAL_ENV or config else {}, jobs=args.jobs,
         buffer_per_seed=args.buffer_per_seed,
     )
     report = write_report(cfg) if args.report_only else reproduce(cfg, progress=not args.no_progress)
@@ -175,59 +226,70 @@ def cmd_plot(args: argparse.Namespace) -> int:
     for item in args.runs:
         label, sep, path = item.partition("=")
         runs[label if sep else Path(item).name] = path if sep else item
+    for label, path in runs.items():
+        csv_path = Path(path) / "plays.csv" if Path(path).is_dir() else Path(path)
+        if not csv_path.exists():
+            raise SystemExit(f"deepbuilder plot: expected a run folder with plays.csv (or a plays.csv) for {label!r}, "
+                             f"got {path!r}: {csv_path} does not exist")
     print(plot_runs(runs, args.out, window=args.window))
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="deepbuilder", description=__doc__.split("\n")[0])
-    parser.add_argument("--log-level", default="INFO")
+    parser = argparse.ArgumentParser(prog="deepbuilder", description=__doc__.split("\n")[0], formatter_class=Formatter)
+    parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING or ERROR")
     sub = parser.add_subparsers(dest="cmd", required=True)
 
     from agent.learners import ALGOS_OF, ALL_ALGOS, BACKENDS
 
-    t = sub.add_parser("train", help="train SAC or TD3 (paper defaults), or TQC / CrossQ with --backend sbx")
+    t = sub.add_parser("train", help="train SAC or TD3 (paper defaults), or TQC / CrossQ with --backend sbx",
+                       formatter_class=Formatter)
     offered = "; ".join(f"{b}: {', '.join(a)}" for b, a in ALGOS_OF.items())
-    t.add_argument("--algo", choices=ALL_ALGOS, default=None, help=f"default sac ({offered})")
+    t.add_argument("--algo", choices=ALL_ALGOS, default=None, help=f"the algorithm (default: sac; {offered})")
     t.add_argument(
         "--backend", choices=BACKENDS, default=None,
-        help="learner: sb3 (stable-baselines3, PyTorch; default) or sbx (sbx-rl, JAX: faster updates)",
+        help="learner: sb3 (stable-baselines3, PyTorch; the default) or sbx (sbx-rl, JAX: faster updates)",
     )
-    t.add_argument("--run-dir", default="runs/sac")
-    t.add_argument("--plays", type=int, default=None, help="total plays of the run (default 3000)")
-    t.add_argument("--n-envs", type=int, default=1, help="parallel sessions")
-    t.add_argument("--buffer", default=None, help="pre-collected transitions (.npz) to start from")
-    t.add_argument("--buffer-size", type=int, default=None)
-    t.add_argument("--learning-starts", type=int, default=None)
+    t.add_argument("--run-dir", default="runs/sac", help="the run's folder (run.json, plays.csv, logs, checkpoint)")
+    t.add_argument("--plays", type=int, default=None, help="total plays (episodes of 20 drops) of the run, counting "
+                   "those before a resume (default: 3000)")
+    t.add_argument("--n-envs", type=int, default=1, help="parallel sessions (one instance each)")
+    t.add_argument("--buffer", default=None, help="pre-collected transitions (.npz from precollect) to start from")
+    t.add_argument("--buffer-size", type=int, default=None, help="replay buffer capacity (default: every transition "
+                   "of the run)")
+    t.add_argument("--learning-starts", type=int, default=None, help="actions before the first update (default: 0 "
+                   "with --buffer, else 100)")
     t.add_argument("--checkpoint-every", type=int, default=50, help="plays between checkpoints")
-    t.add_argument("--no-save-buffer", action="store_true", help="checkpoint the model only")
+    t.add_argument("--no-save-buffer", action="store_true", help="checkpoint the model only, not the replay buffer")
     t.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its checkpoint")
-    t.add_argument("--session", default=None)
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--lr", type=float, default=3e-4)
-    t.add_argument("--gamma", type=float, default=0.99)
-    t.add_argument("--batch-size", type=int, default=256)
-    t.add_argument("--tau", type=float, default=0.005)
-    t.add_argument("--device", default="cpu")
-    t.add_argument("--no-progress", action="store_true")
+    t.add_argument("--session", default=None, help="session name on the manager (default: ALGO-RUNDIRNAME)")
+    t.add_argument("--seed", type=int, default=0, help="seeds the learner, the envs and the planner")
+    t.add_argument("--lr", type=float, default=3e-4, help="Adam learning rate of every network (the paper)")
+    t.add_argument("--gamma", type=float, default=0.99, help="discount (the paper)")
+    t.add_argument("--batch-size", type=int, default=256, help="minibatch size (the paper)")
+    t.add_argument("--tau", type=float, default=0.005, help="target network update rate (the paper)")
+    t.add_argument("--device", default="cpu", help="torch device of the sb3 backend")
+    t.add_argument("--no-progress", action="store_true", help="no progress bar of plays")
     _env_args(t)
     t.set_defaults(fn=cmd_train)
 
-    c = sub.add_parser("precollect", help="random plays into a replay buffer on disk")
-    c.add_argument("--plays", type=int, default=1000)
-    c.add_argument("--n-envs", type=int, default=2)
-    c.add_argument("--out", default="data/random_plays.npz")
-    c.add_argument("--session", default="precollect")
-    c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--no-progress", action="store_true")
+    c = sub.add_parser("precollect", help="random plays into a replay buffer on disk", formatter_class=Formatter)
+    c.add_argument("--plays", type=int, default=1000, help="random plays (the paper: 1000)")
+    c.add_argument("--n-envs", type=int, default=2, help="parallel sessions")
+    c.add_argument("--out", default="data/random_plays.npz", help="the .npz to write (plays.csv beside it)")
+    c.add_argument("--session", default="precollect", help="session name prefix on the manager")
+    c.add_argument("--seed", type=int, default=0, help="seeds the actions and the envs")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
     _env_args(c)
     c.set_defaults(fn=cmd_precollect)
 
-    e = sub.add_parser("eval", help="tower heights over M deterministic episodes")
+    e = sub.add_parser("eval", help="stacks over M deterministic episodes", formatter_class=Formatter)
     e.add_argument("model", nargs="?", default=None, help="run folder or model.zip")
-    e.add_argument("--algo", choices=("sac", "td3"), default=None)
-    e.add_argument("--episodes", type=int, default=10)
-    e.add_argument("--seed", type=int, default=1000)
+    e.add_argument("--algo", choices=ALL_ALGOS, default=None, help="for a bare model.zip (a run folder's run.json "
+                   "says it)")
+    e.add_argument("--backend", choices=BACKENDS, default=None, help="for a bare model.zip (default: sb3)")
+    e.add_argument("--episodes", type=int, default=10, help="episodes of 20 drops")
+    e.add_argument("--seed", type=int, default=1000, help="the first episode's seed (then +1 per episode)")
     e.add_argument("--random", action="store_true", help="random actions (baseline)")
     e.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     e.add_argument("--out", default=None, help="write per-episode results as JSON")
@@ -243,30 +305,31 @@ def build_parser() -> argparse.ArgumentParser:
         "continue. How long: about (plays x 20 actions x ms per action) per run, and runs go --jobs at a time; "
         "on the 2-core machine a 3000-play SAC run takes ~25 min with --backend sb3 and less with sbx "
         "(bench/RESULTS.md): 5 seeds x SAC + TD3 are hours.",
+        formatter_class=Formatter,
     )
     r.add_argument("case", choices=("case-a",))
-    r.add_argument("--seeds", type=int, default=5)
-    r.add_argument("--first-seed", type=int, default=0)
-    r.add_argument("--algos", nargs="+", default=["sac", "td3"])
-    r.add_argument("--backend", choices=("sb3", "sbx"), default="sb3")
+    r.add_argument("--seeds", type=int, default=5, help="training seeds per algorithm")
+    r.add_argument("--first-seed", type=int, default=0, help="seeds are FIRST .. FIRST + SEEDS - 1")
+    r.add_argument("--algos", nargs="+", choices=ALL_ALGOS, default=["sac", "td3"], help="algorithms side by side")
+    r.add_argument("--backend", choices=BACKENDS, default="sb3", help="learner backend")
     r.add_argument("--plays", type=int, default=3000, help="training plays per run")
     r.add_argument("--precollect", type=int, default=1000, help="random plays per seed before training")
-    r.add_argument("--eval-every", type=int, default=250)
-    r.add_argument("--eval-episodes", type=int, default=20)
+    r.add_argument("--eval-every", type=int, default=250, help="plays between evaluations")
+    r.add_argument("--eval-episodes", type=int, default=20, help="deterministic episodes per evaluation")
     r.add_argument("--random-episodes", type=int, default=100, help="episodes of the random baseline")
     r.add_argument("--jobs", type=int, default=2, help="runs at a time, each in its own process")
     r.add_argument("--buffer-per-seed", action="store_true",
                    help="pre-collect the random plays once per seed (default: one set for every run, as the paper)")
-    r.add_argument("--out", default="runs/reproduce-case-a")
+    r.add_argument("--out", default="runs/reproduce-case-a", help="the plan's folder")
     r.add_argument("--report-only", action="store_true", help="write the report of what is there, run nothing")
-    r.add_argument("--no-progress", action="store_true")
-    _env_args(r)
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _env_args(r, default_env=LOCAL_ENV)
     r.set_defaults(fn=cmd_reproduce)
 
-    pl = sub.add_parser("plot", help="learning curves PNG, runs side by side")
+    pl = sub.add_parser("plot", help="learning curves PNG, runs side by side", formatter_class=Formatter)
     pl.add_argument("runs", nargs="+", help="LABEL=RUN_DIR (or plays.csv)")
-    pl.add_argument("--out", default="runs/curves.png")
-    pl.add_argument("--window", type=int, default=50)
+    pl.add_argument("--out", default="runs/curves.png", help="the PNG to write")
+    pl.add_argument("--window", type=int, default=50, help="plays in the rolling mean")
     pl.set_defaults(fn=cmd_plot)
     return parser
 
@@ -274,11 +337,22 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    args.env_given = "--env" in argv
+    args.env_given = "--env" in argv or "--local" in argv
+    if getattr(args, "local", False):
+        args.env = LOCAL_ENV
     configure_logging(args.log_level)
     if args.cmd == "eval" and not args.random and args.model is None:
         raise SystemExit("expected a run folder or model.zip to evaluate (or --random)")
-    return int(args.fn(args))
+    from agent.errors import InvalidAction, WorkerFault
+
+    try:
+        return int(args.fn(args))
+    except (WorkerFault, InvalidAction) as exc:
+        raise SystemExit(f"deepbuilder {args.cmd}: {exc}") from None
+    except (EOFError, BrokenPipeError, ConnectionResetError) as exc:
+        # a sub-env process ended (its own message is above): SB3's SubprocVecEnv then reads EOF
+        raise SystemExit(f"deepbuilder {args.cmd}: a session's process ended ({exc!r}); see its message above"
+                         ) from None
 
 
 if __name__ == "__main__":

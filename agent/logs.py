@@ -16,6 +16,7 @@ from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import KVWriter
+from tqdm import tqdm
 
 logger = logging.getLogger(__name__)
 
@@ -55,6 +56,28 @@ class AppendCSVOutputFormat(KVWriter):
 
     def close(self) -> None:
         self.file.close()
+
+
+def truncate_plays(path: str | Path, last_play: int) -> int:
+    """Drop the rows of ``plays.csv`` after play ``last_play`` (plays that a resume from the checkpoint at
+    ``last_play`` trains again: a run killed between two checkpoints); returns how many were dropped."""
+    path = Path(path)
+    if not path.exists():
+        return 0
+    with path.open(newline="") as fh:
+        reader = csv.DictReader(fh)
+        fields = reader.fieldnames or list(PLAY_COLUMNS)
+        rows = list(reader)
+    keep = [r for r in rows if r.get("phase") == "random" or int(r["play"]) <= last_play]
+    if len(keep) == len(rows):
+        return 0
+    tmp = path.with_name(path.name + ".tmp")
+    with tmp.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=fields)
+        w.writeheader()
+        w.writerows(keep)
+    tmp.replace(path)
+    return len(rows) - len(keep)
 
 
 class PlayRecorder:
@@ -99,6 +122,7 @@ class PlayCallback(BaseCallback):
         save_buffer: bool = True,
         phase: str = "train",
         stop_at_play: int | None = None,
+        progress: bool = False,
     ) -> None:
         super().__init__()
         #: SB3 collects whole ``train_freq`` rounds; stopping here keeps a run's budget of plays exact
@@ -110,6 +134,10 @@ class PlayCallback(BaseCallback):
         self._last_ckpt_play = start_play
         self._checkpoint_due = False
         self._stop_due = False
+        self._saved_at: tuple[int, int, int] | None = None
+        #: a bar of plays (SB3's own bar counts actions)
+        self.bar = tqdm(total=stop_at_play, initial=start_play, unit="play", desc="plays", disable=not progress,
+                        dynamic_ncols=True)
 
     @property
     def plays(self) -> int:
@@ -133,6 +161,8 @@ class PlayCallback(BaseCallback):
             if play is None or (self.stop_at_play is not None and self.plays >= self.stop_at_play):
                 continue
             row = self.recorder.record(play, self.num_timesteps)
+            self.bar.update(1)
+            self.bar.set_postfix(stack=row["max_stack_blocks"], ret=f"{row['return']:.2f}", refresh=False)
             for key in ("return", "max_stack_blocks", "max_tower_height", "collisions", "growths", "abandoned"):
                 self.logger.record_mean(f"play/{key}", row[key])
             self.logger.record("play/count", row["play"])
@@ -143,8 +173,13 @@ class PlayCallback(BaseCallback):
         return True
 
     def save_checkpoint(self) -> Path:
-        """Write the checkpoint next to the old one, then swap, so that a kill never leaves half of one."""
+        """Write the checkpoint next to the old one, then swap, so that a kill never leaves half of one.
+        Once per state: the end of a run right after a checkpoint, with no step or update between, writes (and
+        logs) it once."""
         ckpt = self.run_dir / "checkpoint"
+        key = (self.plays, int(self.model.num_timesteps), int(getattr(self.model, "_n_updates", 0)))
+        if self._saved_at == key and ckpt.exists():
+            return ckpt
         tmp, old = ckpt.with_name("checkpoint.tmp"), ckpt.with_name("checkpoint.old")
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir(parents=True)
@@ -157,7 +192,7 @@ class PlayCallback(BaseCallback):
             ckpt.rename(old)
         tmp.rename(ckpt)
         shutil.rmtree(old, ignore_errors=True)
-        self._last_ckpt_play = self.plays
+        self._last_ckpt_play, self._saved_at = self.plays, key
         logger.info("checkpoint at play %d (%d actions) in %s", self.plays, self.num_timesteps, ckpt)
         return ckpt
 
@@ -166,4 +201,5 @@ class PlayCallback(BaseCallback):
         self.save_checkpoint()
 
     def close(self) -> None:
+        self.bar.close()
         self.recorder.close()

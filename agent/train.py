@@ -40,7 +40,7 @@ from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from agent import learners
-from agent.logs import PlayCallback
+from agent.logs import PlayCallback, truncate_plays
 from agent.precollect import Transitions, fill_replay_buffer
 from agent.vec import make_vec_env
 
@@ -176,13 +176,18 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt = run_dir / "checkpoint"
     start_play = 0
+    if resume:
+        if not (ckpt / "model.zip").exists():
+            raise FileNotFoundError(f"expected a checkpoint in {ckpt}, found none")
+        start_play = int(json.loads((ckpt / "state.json").read_text())["plays"])
+        if start_play >= cfg.plays:
+            return {"run_dir": str(run_dir), "plays": start_play, "budget_reached": True}
+        dropped = truncate_plays(run_dir / "plays.csv", start_play)
+        if dropped:
+            logger.info("plays.csv: %d plays after the checkpoint (play %d) are trained again", dropped, start_play)
     venv = make_vec_env(cfg.env_id, cfg.n_envs, cfg.env_kwargs, session=cfg.session, seed=cfg.seed)
     try:
         if resume:
-            if not (ckpt / "model.zip").exists():
-                raise FileNotFoundError(f"expected a checkpoint in {ckpt}, found none")
-            state = json.loads((ckpt / "state.json").read_text())
-            start_play = int(state["plays"])
             model = learners.algo_class(cfg.backend, cfg.algo).load(ckpt / "model.zip", env=venv, device=cfg.device)
             if (ckpt / "replay_buffer.pkl").exists():
                 model.load_replay_buffer(ckpt / "replay_buffer.pkl")
@@ -202,8 +207,10 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
             checkpoint_every=cfg.checkpoint_every,
             save_buffer=cfg.save_buffer,
             stop_at_play=cfg.plays,
+            progress=cfg.progress_bar,
         )
         callbacks_all = CallbackList([callback, *(callbacks or [])])
+        interrupted = False
         try:
             # the callback stops at exactly ``cfg.plays`` plays; a play abandoned after a worker fault is
             # shorter than ``drops_per_play``, so learn again for what is left until the budget is reached
@@ -216,12 +223,19 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
                     callback=callbacks_all,
                     log_interval=cfg.log_interval,
                     reset_num_timesteps=not resume and before == 0,
-                    progress_bar=cfg.progress_bar,
+                    progress_bar=False,  # the play logger's bar counts plays
                 )
                 if model.num_timesteps == before:
                     break
+        except KeyboardInterrupt:
+            # Ctrl-C: keep what was learned; a resume continues from exactly here
+            interrupted = True
+            callback.save_checkpoint()
         finally:
             callback.close()
-        return {"run_dir": str(run_dir), "plays": callback.plays, "timesteps": int(model.num_timesteps)}
+        out = {"run_dir": str(run_dir), "plays": callback.plays, "timesteps": int(model.num_timesteps)}
+        if interrupted:
+            out["interrupted"] = True
+        return out
     finally:
         venv.close()

@@ -16,7 +16,15 @@ from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv
 
 def env_factory(env_id: str, env_kwargs: dict[str, Any], session: str, seed: int | None) -> Callable[[], gym.Env]:
     def make() -> gym.Env:
+        import multiprocessing
+        import signal
+
         import agent.envs  # noqa: F401  (registers the ids in a fresh subprocess)
+
+        if multiprocessing.parent_process() is not None:
+            # Ctrl-C goes to the whole process group: the trainer handles it (final checkpoint), and a
+            # sub-env process must live on until the trainer closes it
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
 
         kwargs = dict(env_kwargs)
         kwargs.setdefault("session", session)

@@ -47,7 +47,7 @@ def test_paper_defaults() -> None:
 
 def test_precollect_train_resume_eval_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     buf = tmp_path / "random.npz"
-    assert main(["--log-level", "WARNING", "precollect", "--plays", "4", "--n-envs", "2", "--out", str(buf),
+    assert main(["--log-level", "WARNING", "precollect", "--local", "--plays", "4", "--n-envs", "2", "--out", str(buf),
                  "--no-progress"]) == 0
     data = Transitions.load(buf)
     assert len(data) >= 80 and data.obs.shape[1] == 144 and data.actions.shape[1] == 6
@@ -55,7 +55,7 @@ def test_precollect_train_resume_eval_plot(tmp_path: Path, capsys: pytest.Captur
     assert len(rows(tmp_path / "random.plays.csv")) == 4
 
     run = tmp_path / "sac"
-    common = ["--log-level", "WARNING", "train", "--run-dir", str(run), "--no-progress"]
+    common = ["--log-level", "WARNING", "train", "--local", "--run-dir", str(run), "--no-progress"]
     # small updates so that the smoke run trains: batch 32, updates as in the paper
     # 12 plays: SAC updates after 200 actions (play 10); SB3 logs every 4 plays (12)
     assert main([*common, "--algo", "sac", "--plays", "12", "--buffer", str(buf), "--checkpoint-every", "5",
@@ -77,7 +77,7 @@ def test_precollect_train_resume_eval_plot(tmp_path: Path, capsys: pytest.Captur
     assert (run / "logs" / "segment_1" / "progress.csv").exists()
 
     td3 = tmp_path / "td3"
-    assert main(["--log-level", "WARNING", "train", "--run-dir", str(td3), "--no-progress", "--algo", "td3",
+    assert main(["--log-level", "WARNING", "train", "--local", "--run-dir", str(td3), "--no-progress", "--algo", "td3",
                  "--plays", "6", "--buffer", str(buf), "--batch-size", "32"]) == 0
 
     capsys.readouterr()
@@ -148,7 +148,8 @@ def test_cli_env_kwargs(monkeypatch: pytest.MonkeyPatch) -> None:
     kw = env_kwargs(args)
     assert kw == {"config": {"planner": "RRTConnect", "screenshots": True}, "manager_url": "http://127.0.0.1:9",
                   "token": "from-env"}
-    local = env_kwargs(build_parser().parse_args(["precollect", "--obs-noise", "0"]))
+    local = env_kwargs(build_parser().parse_args(["precollect", "--env", "deepbuilder/BlockStackingLocal-v0",
+                                                  "--obs-noise", "0"]))
     assert local == {"config": {}, "obs_noise_std": 0.0}
     with pytest.raises(SystemExit):
         env_kwargs(build_parser().parse_args(["eval", "--random", "--config", "[1]"]))

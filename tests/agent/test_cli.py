@@ -1,0 +1,107 @@
+"""The ``deepbuilder`` CLI as a user meets it: every option explained, a clear word when the manager is not
+there or a run is missing, Ctrl-C that keeps the run (a real subprocess and SIGINT), a resume that trains no
+play twice, and a resume at the budget that says how to extend it."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from agent.cli import build_parser, main
+from agent.logs import truncate_plays
+
+
+def _subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return dict(action.choices)
+    raise AssertionError("no subcommands")
+
+
+def test_every_option_has_a_description() -> None:
+    subs = _subparsers(build_parser())
+    assert {"train", "precollect", "eval", "reproduce", "plot"} <= set(subs)
+    for name, sub in subs.items():
+        for action in sub._actions:
+            if action.option_strings and action.dest != "help":
+                assert action.help, f"{name} {action.option_strings} has no help"
+        text = sub.format_help()
+        assert "(default: runs/sac)" in text or name != "train"
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_no_manager_says_what_to_do() -> None:
+    url = f"http://127.0.0.1:{_free_port()}"
+    with pytest.raises(SystemExit) as err:
+        main(["train", "--plays", "1", "--manager-url", url])
+    assert "make up" in str(err.value) and "--local" in str(err.value) and url in str(err.value)
+
+
+def test_plot_names_the_missing_run(tmp_path: Path) -> None:
+    missing = tmp_path / "nope"
+    with pytest.raises(SystemExit) as err:
+        main(["plot", f"SAC={missing}", "--out", str(tmp_path / "c.png")])
+    assert str(missing) in str(err.value) and "plays.csv" in str(err.value)
+
+
+def test_truncate_plays_keeps_the_checkpointed_plays(tmp_path: Path) -> None:
+    path = tmp_path / "plays.csv"
+    path.write_text("play,phase\n1,random\n1,train\n2,train\n3,train\n4,train\n")
+    assert truncate_plays(path, 2) == 2
+    assert path.read_text().splitlines() == ["play,phase", "1,random", "1,train", "2,train"]
+    assert truncate_plays(path, 2) == 0
+
+
+def _plays(run: Path) -> list[int]:
+    with (run / "plays.csv").open(newline="") as fh:
+        return [int(r["play"]) for r in csv.DictReader(fh)]
+
+
+def test_ctrl_c_keeps_the_run_and_a_resume_trains_no_play_twice(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    cmd = [sys.executable, "-m", "agent.cli", "--log-level", "WARNING", "train", "--local", "--plays", "40",
+           "--run-dir", str(run), "--checkpoint-every", "100"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    deadline = time.monotonic() + 120
+    while not (run / "plays.csv").exists() or len(_plays(run)) < 3:
+        assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    out, errs = proc.communicate(timeout=120)
+    assert proc.returncode == 130, errs
+    assert "Traceback" not in errs
+    assert "interrupted at play" in out and f"--resume --run-dir {run}" in out
+    n = int(out.split("interrupted at play ")[1].split()[0])
+    state = json.loads((run / "checkpoint" / "state.json").read_text())
+    assert state["plays"] == n and _plays(run) == list(range(1, n + 1))
+    assert "/40" in errs  # the bar counts plays
+    assert main(["--log-level", "WARNING", "train", "--resume", "--run-dir", str(run), "--plays", str(n + 2),
+                 "--no-progress"]) == 0
+    assert _plays(run) == list(range(1, n + 3))
+
+
+def test_resume_at_the_budget_says_how_to_extend(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    run = tmp_path / "run"
+    assert main(["--log-level", "WARNING", "train", "--local", "--plays", "1", "--run-dir", str(run),
+                 "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(["--log-level", "WARNING", "train", "--resume", "--run-dir", str(run), "--no-progress"]) == 0
+    out = capsys.readouterr().out
+    assert "already has 1 plays" in out and "--plays 1001" in out
+    assert _plays(run) == [1]
