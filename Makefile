@@ -22,8 +22,10 @@ $(STAMP): pyproject.toml scripts/setup.sh $(NATIVE)
 	bash scripts/setup.sh $(VENV)
 	@touch $(STAMP)
 
+# 143 = 128 + SIGTERM: `make down` stopped it on purpose, which is no error for make to report
 up: setup
-	@bash scripts/up.sh $(VENV)
+	@bash scripts/up.sh $(VENV); status=$$?; \
+	if [[ $$status == 143 ]]; then echo "up: stopped"; exit 0; fi; exit $$status
 
 down:
 	@bash scripts/down.sh

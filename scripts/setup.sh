@@ -29,9 +29,13 @@ pip_install() {
   # pip's own config here lists extra local indexes; their "is ignored" warnings are noise.
   "$VENV/bin/python" -m pip install -q "$@" 2> >(grep -v -e "is ignored: it is neither" -e BuildBackendWarning >&2)
 }
+echo "setup: upgrading pip in $VENV"
 pip_install --upgrade pip
+echo "setup: installing torch==2.13.0 (CPU build)"
 pip_install torch==2.13.0
+echo "setup: installing deepbuilder and its pinned dependencies from pyproject.toml (a minute or two)"
 pip_install -e '.[dev]'
 # OMPL's BiTRRT (the paper's planner) has no binding in the ompl wheel: compile ours against libompl-dev.
+echo "setup: building the BiTRRT planner binding (native/bitrrt)"
 sh native/bitrrt/build.sh "$VENV/bin/python"
 echo "setup: done ($VENV)"
