@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Stop what `make up` started: SIGTERM to honcho, which stops every service in turn (the instance
-# manager ends its simulation workers on the way out).
+# Stop what `make up` started: SIGTERM to its supervisor (scripts/supervise.py), which stops every service
+# in turn (the instance manager ends its simulation workers on the way out).
 cd "$(dirname "$0")/.."
 RUN_DIR=${DEEPBUILDER_RUN_DIR:-.run}
 pidfile=$RUN_DIR/up.pid
@@ -17,6 +17,6 @@ fi
 pid=$(cat "$pidfile")
 kill -TERM "$pid"
 for _ in $(seq 150); do alive "$pid" || break; sleep 0.1; done
-if alive "$pid"; then echo "down: honcho ($pid) did not stop in 15 s" >&2; exit 1; fi
+if alive "$pid"; then echo "down: the supervisor ($pid) did not stop in 15 s" >&2; exit 1; fi
 rm -f "$pidfile"
 echo "down: stopped"
