@@ -23,3 +23,9 @@ class WorkerFault(Unavailable):
     """The worker or the manager failed to answer (5xx, timeout, connection error): retry after a reset."""
 
     code = "worker_fault"
+
+
+class NoCapacity(WorkerFault):
+    """The manager has no free instance slot (503): its message names the sessions that hold the slots."""
+
+    code = "no_capacity"

@@ -50,7 +50,8 @@ class BenchManager:
                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
                                      preexec_fn=_die_with_parent)
         self.url = f"http://127.0.0.1:{self.port}"
-        self.client = httpx.Client(base_url=self.url, timeout=60)
+        # the admin token on every request: the benchmark drives sessions it did not all open itself
+        self.client = httpx.Client(base_url=self.url, timeout=60, headers=AUTH)
         deadline = time.monotonic() + 30
         while True:
             try:

@@ -22,7 +22,7 @@ import orjson
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from manager_common import BenchManager, pct, timed
+from manager_common import AUTH, BenchManager, pct, timed
 
 from services.worker.scenes.base import NoArgs
 from services.worker.scenes.block_drop import BlockDropConfig, BlockDropScene
@@ -77,7 +77,7 @@ def measure(m: BenchManager, n: int, base_ping: float, base_state: float, quiet:
     path = f"/instances/{iid}/call"
     ping_body = orjson.dumps({"command": "ping", "args": {}})
     state_body = orjson.dumps({"command": "state", "args": {}})
-    hdrs = {"content-type": "application/json"}
+    hdrs = {"content-type": "application/json", **AUTH}
 
     def httpx_call(body: bytes) -> Callable[[], object]:
         return lambda: orjson.loads(m.client.post(path, content=body, headers=hdrs).content)

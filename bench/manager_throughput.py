@@ -77,7 +77,7 @@ def play_list(scene: str, mix: str, n: int, seed: int, pool: list[list[float]]) 
 
 def session_loop(url: str, iid: str, work: list[list[Call]], take: Callable[[], int],
                  start: threading.Barrier) -> None:
-    with httpx.Client(base_url=url, timeout=60) as c:
+    with httpx.Client(base_url=url, timeout=60, headers=AUTH) as c:
         path = f"/instances/{iid}/call"
         start.wait()
         while (i := take()) < len(work):

@@ -89,6 +89,7 @@ def fixed_cost(m: BenchManager, backend: HttpBackend, n: int, seed: int) -> list
     path = f"/instances/{backend.instance_id}/call"
     body = {"command": "act", "args": {"action": action}, "generation": backend.generation, "timeout_s": 60.0}
     raw = orjson.dumps(body)
+    lease = {"content-type": "application/json", "X-Deepbuilder-Lease": backend.lease or ""}
     hx = httpx.Client(base_url=m.url, timeout=60)
     hc = http.client.HTTPConnection("127.0.0.1", m.port, timeout=60)
     scene: list[float] = []
@@ -98,18 +99,18 @@ def fixed_cost(m: BenchManager, backend: HttpBackend, n: int, seed: int) -> list
         scene.append(backend.call("act", {"action": action})["time_s"]["total"])
 
     def via_httpx_orjson() -> None:
-        r = hx.post(path, content=raw, headers={"content-type": "application/json"})
+        r = hx.post(path, content=raw, headers=lease)
         reply_bytes.append(len(r.content))
         orjson.loads(r.content)
 
     def via_http_client() -> None:
-        hc.request("POST", path, body=raw, headers={"content-type": "application/json"})  # one send()
+        hc.request("POST", path, body=raw, headers=lease)  # one send()
         orjson.loads(hc.getresponse().read())
 
     ping = {"command": "_none", "args": {}}
 
     def unknown_command() -> None:  # the manager answers 404 itself: no worker hop, a small reply
-        hx.post(path, json=ping)
+        hx.post(path, json=ping, headers=lease)
 
     clients: dict[str, Callable[[], Any]] = {
         "HttpBackend (httpx, json=, resp.json())": via_backend,

@@ -10,8 +10,10 @@ agent's errors: :class:`~agent.errors.InstanceRestarted` (the world behind the e
 
 from __future__ import annotations
 
+import atexit
 import logging
 import tempfile
+import weakref
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -19,7 +21,7 @@ import httpx
 from pydantic import ValidationError
 
 from agent.envs import scene_api
-from agent.errors import InstanceRestarted, InvalidAction, WorkerFault
+from agent.errors import InstanceRestarted, InvalidAction, NoCapacity, WorkerFault
 from services.errors import InvalidInput
 from services.worker.scenes import load_scene_class
 from services.worker.scenes.base import Scene
@@ -47,11 +49,25 @@ def _detail(resp: httpx.Response) -> tuple[str, dict[str, Any]]:
     return str(body), {}
 
 
+#: the header that carries an instance's lease (the manager gives it to whoever created the instance)
+LEASE_HEADER = "X-Deepbuilder-Lease"
+_OPEN: weakref.WeakSet[HttpBackend] = weakref.WeakSet()
+
+
+@atexit.register
+def _release_all() -> None:
+    """At interpreter exit, end the instances of backends that were never closed (a script that forgot)."""
+    for backend in list(_OPEN):
+        backend.close()
+
+
 class HttpBackend:
     """A session's instance on the instance manager (``POST /instances``, ``POST /instances/{id}/call``).
 
     One ``httpx.Client`` with keep-alive per backend; a call names the instance's generation so that
-    a restart behind our back shows up as 409 instead of a silently fresh world.
+    a restart behind our back shows up as 409 instead of a silently fresh world. The instance belongs to
+    this backend: the lease from ``POST /instances`` goes with every call, and ``close()`` (or the end of
+    the interpreter) ends the instance with it, so that no slot stays taken.
     """
 
     def __init__(
@@ -78,6 +94,8 @@ class HttpBackend:
         )
         self.instance_id: str | None = None
         self.generation: int | None = None
+        self.lease: str | None = None
+        _OPEN.add(self)
 
     def open(self) -> None:
         """Start (or, for a live session, re-use) this session's instance; learn its current generation."""
@@ -89,12 +107,23 @@ class HttpBackend:
         if resp.status_code in (400, 404, 422):
             detail, _ = _detail(resp)
             raise InvalidAction(f"the manager refused the instance ({resp.status_code}): {detail}")
+        if resp.status_code == 403:
+            detail, _ = _detail(resp)
+            raise InvalidAction(f"session {self.session!r} is held by another client: {detail} (choose another "
+                                "session name, or free it)")
+        if resp.status_code == 503:
+            detail, _ = _detail(resp)
+            raise NoCapacity(f"the manager has no free instance slot: {detail}")
         if resp.status_code not in (200, 201):
             detail, _ = _detail(resp)
             raise WorkerFault(f"expected 200/201 from POST /instances, got {resp.status_code}: {detail}")
         inst = resp.json()
         self.instance_id = str(inst["id"])
         self.generation = int(inst["generation"])
+        lease = inst.get("lease")
+        if lease:
+            self.lease = str(lease)
+            self._client.headers[LEASE_HEADER] = self.lease
         logger.debug("session %s: instance %s generation %s", self.session, self.instance_id, self.generation)
 
     def call(self, command: str, args: dict[str, Any]) -> Any:
@@ -137,11 +166,18 @@ class HttpBackend:
         return dest
 
     def close(self) -> None:
+        """End this session's instance (with its lease) and the connection; a second close does nothing."""
+        _OPEN.discard(self)
+        if self._client.is_closed:
+            return
         if self.delete_on_close and self.instance_id is not None:
             try:
-                self._client.delete(f"/instances/{self.instance_id}")
+                resp = self._client.delete(f"/instances/{self.instance_id}")
+                if resp.status_code not in (200, 202, 204, 404):
+                    detail, _ = _detail(resp)
+                    logger.warning("could not end instance %s (%s): %s", self.instance_id, resp.status_code, detail)
             except httpx.HTTPError as exc:
-                logger.warning("could not delete instance %s: %r", self.instance_id, exc)
+                logger.warning("could not end instance %s: %r", self.instance_id, exc)
         self.instance_id = None
         self._client.close()
 

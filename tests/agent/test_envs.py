@@ -226,3 +226,47 @@ def test_screenshots_are_off_by_default() -> None:
         assert env.save_images(cast(LocalBackend, env.backend).session_dir / "none.zip") is None
     finally:
         env.close()
+
+
+# ---------------------------------------------------------------- owned sessions (issue 9)
+def _instance_state(manager_url: str, inst_id: str) -> str | None:
+    resp = httpx.get(f"{manager_url}/instances/{inst_id}", timeout=30)
+    return None if resp.status_code == 404 else str(resp.json()["state"])
+
+
+def test_close_ends_the_instance_with_its_lease_alone(manager_url: str) -> None:
+    """No admin token: the lease from POST /instances is enough to call and to end the session's instance."""
+    env = cast(BlockStackingEnv, gym.make("deepbuilder/BlockStacking-v0", manager_url=manager_url,
+                                          session="leased").unwrapped)
+    env.reset(seed=0)
+    env.step(BUILD[0])
+    backend = cast(HttpBackend, env.backend)
+    inst_id = backend.instance_id
+    assert backend.lease and inst_id is not None
+    # another client without the lease may neither act in this session nor take it over
+    other = httpx.post(f"{manager_url}/instances/{inst_id}/call", json={"command": "act", "args": {"action": [0] * 6}})
+    assert other.status_code == 403
+    thief = cast(BlockStackingEnv, gym.make("deepbuilder/BlockStacking-v0", manager_url=manager_url,
+                                            session="leased").unwrapped)
+    with pytest.raises(ValueError, match="held"):
+        thief.reset(seed=0)
+    thief.close()
+    assert _instance_state(manager_url, inst_id) == "RUNNING"
+    env.close()
+    assert _instance_state(manager_url, inst_id) in (None, "EXITED", "STOPPING")
+    env.close()  # a second close does nothing
+
+
+def test_an_env_never_closed_ends_its_instance_at_exit(manager_url: str, tmp_path: Any) -> None:
+    import subprocess
+    import sys
+
+    script = (
+        "import gymnasium as gym, agent.envs, numpy as np\n"
+        f"env = gym.make('deepbuilder/BlockStacking-v0', manager_url={manager_url!r}, session='forgotten')\n"
+        "env.reset(seed=0)\n"
+        "print(env.unwrapped.backend.instance_id, flush=True)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, check=True)
+    inst_id = out.stdout.strip().splitlines()[-1]
+    assert _instance_state(manager_url, inst_id) in (None, "EXITED", "STOPPING")
