@@ -5,7 +5,9 @@ from __future__ import annotations
 import base64
 import io
 import json
+import re
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -196,3 +198,15 @@ def test_bad_sdf_requests_are_422(client: httpx.Client) -> None:
     near = client.post("/sdf", json={"state": STATE, "bounds": [[0.0, 0.0, 0.0], [1, 1, 1]], "shape": [5, 5, 5]})
     assert near.status_code == 200
     assert np.isfinite(np.frombuffer(base64.b64decode(near.json()["values"]), dtype="<f4")).all()
+
+
+def test_the_readme_example_file_is_a_valid_toolpath_request(client: httpx.Client) -> None:
+    """The README posts examples/toolpath.json verbatim: the file is there, and the service answers it."""
+    root = Path(__file__).resolve().parents[2]
+    readme = (root / "README.md").read_text()
+    files = set(re.findall(r"-d @(\S+)", readme))
+    assert files == {"examples/toolpath.json"}
+    r = client.post("/toolpath", content=(root / "examples" / "toolpath.json").read_bytes(),
+                    headers={"Content-Type": "application/json"})
+    assert r.status_code == 200, r.text
+    assert r.json()["printable"] and len(r.json()["waypoints"]) > 2
