@@ -12,7 +12,7 @@ from typing import Any
 import httpx
 import pytest
 
-from tests.scenes.test_block_stacking import action_at
+from tests.support.poses import action_at
 from tests.support.server import service_process
 
 
@@ -25,14 +25,22 @@ def manager(tmp_path_factory: pytest.TempPathFactory) -> Iterator[httpx.Client]:
         yield client
 
 
-def _instance(client: httpx.Client, session: str) -> str:
-    r = client.post("/instances", json={"session": session, "scene": "block_stacking", "config": {}})
+#: instance id and session -> its lease (the creator's key to call it, and to open the session again)
+LEASES: dict[str, str] = {}
+
+
+def _instance(client: httpx.Client, session: str, config: dict[str, Any] | None = None) -> str:
+    mine = {"X-Deepbuilder-Lease": LEASES[session]} if session in LEASES else {}
+    r = client.post("/instances", json={"session": session, "scene": "block_stacking", "config": config or {}},
+                    headers=mine)
     assert r.status_code in (200, 201), r.text
+    LEASES[r.json()["id"]] = LEASES[session] = r.json()["lease"]
     return str(r.json()["id"])
 
 
 def _call(client: httpx.Client, inst: str, command: str, args: dict[str, Any]) -> httpx.Response:
-    return client.post(f"/instances/{inst}/call", json={"command": command, "args": args})
+    return client.post(f"/instances/{inst}/call", json={"command": command, "args": args},
+                       headers={"X-Deepbuilder-Lease": LEASES[inst]})
 
 
 def test_act_over_http(manager: httpx.Client) -> None:
@@ -56,7 +64,8 @@ def test_bad_actions_are_422(manager: httpx.Client, bad: Any) -> None:
     inst = _instance(manager, "stack-b")
     if isinstance(bad, str):  # JSON has no NaN/Infinity: send the tokens Python's json writes
         body = '{"command": "act", "args": {"action": [0, 0, 0, 0, 0, ' + bad + "]}}"
-        r = manager.post(f"/instances/{inst}/call", content=body, headers={"content-type": "application/json"})
+        r = manager.post(f"/instances/{inst}/call", content=body,
+                         headers={"content-type": "application/json", "X-Deepbuilder-Lease": LEASES[inst]})
     else:
         r = _call(manager, inst, "act", {"action": bad})
     assert r.status_code == 422, r.text
@@ -81,10 +90,7 @@ def test_same_seed_same_run_over_http(manager: httpx.Client) -> None:
 
 def test_screenshots_per_action_come_back_from_the_images_route(manager: httpx.Client) -> None:
     manager.delete("/instances", headers={"Authorization": "Bearer t"})  # room under max_instances
-    r = manager.post("/instances", json={"session": "stack-shots", "scene": "block_stacking",
-                                         "config": {"screenshots": True, "screenshot_size": [64, 48]}})
-    assert r.status_code == 201, r.text
-    inst = r.json()["id"]
+    inst = _instance(manager, "stack-shots", {"screenshots": True, "screenshot_size": [64, 48]})
     _call(manager, inst, "reset", {"seed": 1})
     names = [_call(manager, inst, "act", {"action": a}).json()["content"]["screenshot"]
              for a in (action_at(-0.7, 0.0, 0.3), [0.0, 1.0, 0.0, 0.0, 0.0, 0.0])]
