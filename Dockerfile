@@ -11,6 +11,7 @@ WORKDIR /app
 RUN pip install --no-cache-dir torch==2.13.0 --index-url https://download.pytorch.org/whl/cpu
 COPY pyproject.toml README.md ./
 COPY services ./services
+COPY simulation ./simulation
 COPY agent ./agent
 COPY instance_manager ./instance_manager
 COPY geometry_service ./geometry_service

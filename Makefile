@@ -35,7 +35,7 @@ test: setup
 
 lint: setup
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/mypy services instance_manager geometry_service fieldbus_gateway agent
+	$(VENV)/bin/mypy services instance_manager geometry_service fieldbus_gateway agent simulation
 
 openapi: setup
 	$(PY) openapi/generate.py
@@ -52,4 +52,4 @@ bench: setup
 
 clean:
 	rm -rf $(VENV) build *.egg-info .mypy_cache .ruff_cache .pytest_cache
-	find . -name '*.so' -path './services/*' -delete
+	find . -name '*.so' -path './simulation/*' -delete

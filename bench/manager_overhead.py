@@ -24,8 +24,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from manager_common import AUTH, BenchManager, pct, timed
 
-from services.worker.scenes.base import NoArgs
-from services.worker.scenes.block_drop import BlockDropConfig, BlockDropScene
+from simulation.worker.scenes.base import NoArgs
+from simulation.worker.scenes.block_drop import BlockDropConfig, BlockDropScene
 
 
 def show(name: str, s: list[float]) -> float:

@@ -49,7 +49,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from manager_common import AUTH, BenchManager
 
-from services.worker.scenes import BUILTIN_SCENES, load_scene_class
+from simulation.worker.scenes import BUILTIN_SCENES, load_scene_class
 
 ACTS_PER_PLAY = 20
 Call = tuple[str, dict[str, Any]]

@@ -5,7 +5,7 @@ each way, between two processes, for the candidates of issue 2.
 
 Candidates: raw Unix socket pair + orjson frames (blocking, both sides); the same socket with
 the manager side on asyncio streams (what the manager uses: services.protocol against a real
-``python -m services.worker``); multiprocessing.Pipe with orjson bytes and with pickled
+``python -m simulation.worker``); multiprocessing.Pipe with orjson bytes and with pickled
 numpy; loopback HTTP (uvicorn + FastAPI + orjson, httpx client).
 """
 

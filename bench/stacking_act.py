@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from services.sim.ur10 import solve_ik
-from services.worker.scenes.block_stacking import (
+from simulation.sim.ur10 import solve_ik
+from simulation.worker.scenes.block_stacking import (
     ACTION_SPAN,
     ActArgs,
     BlockStackingConfig,

@@ -1,5 +1,5 @@
 """Benchmark: the cost of one 1/240 s physics step with the UR10 in the world, as a massless multibody
-(URDF) and as static bodies (services.sim.arm_bodies), with a 10-block tower resting next to it.
+(URDF) and as static bodies (simulation.sim.arm_bodies), with a 10-block tower resting next to it.
 
     .venv/bin/python bench/stacking_arm_step.py
 """
@@ -13,10 +13,10 @@ from pathlib import Path
 import numpy as np
 import pybullet as p
 
-from services.sim import world
-from services.sim.arm_bodies import ArmBodies
-from services.sim.cell import CellSpec
-from services.sim.ur10 import UR10Spec, load
+from simulation.sim import world
+from simulation.sim.arm_bodies import ArmBodies
+from simulation.sim.cell import CellSpec
+from simulation.sim.ur10 import UR10Spec, load
 
 HOME = CellSpec().home
 

@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 from stacking_act import drop_actions  # a sibling script: run these as `python bench/<name>.py`
 
-from services.worker.scenes.base import NoArgs
-from services.worker.scenes.block_stacking import ActArgs, BlockStackingConfig, BlockStackingScene, ResetArgs
+from simulation.worker.scenes.base import NoArgs
+from simulation.worker.scenes.block_stacking import ActArgs, BlockStackingConfig, BlockStackingScene, ResetArgs
 
 KEYS = ("stuck", "grew", "collapsed", "block_count")
 VARIANTS: dict[str, dict[str, Any]] = {

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from services.worker.scenes.block_stacking import ActArgs, BlockStackingConfig, BlockStackingScene, ResetArgs
+from simulation.worker.scenes.block_stacking import ActArgs, BlockStackingConfig, BlockStackingScene, ResetArgs
 
 
 def main() -> None:

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from services.planning import plan
-from services.sim.cell import Cell
-from services.worker.scenes.block_stacking import ACTION_SPAN, _bisection_order
+from simulation.planning import plan
+from simulation.sim.cell import Cell
+from simulation.worker.scenes.block_stacking import ACTION_SPAN, _bisection_order
 
 RESOLUTION = 0.003
 

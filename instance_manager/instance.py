@@ -24,7 +24,7 @@ from instance_manager.errors import CallTimeout, NotRunning, QueueFull, StaleGen
 from instance_manager.lifecycle import State, check_transition
 from services.process import Spawned, signal_group, spawn_worker
 from services.protocol import AsyncWorkerConnection, WorkerGone
-from services.worker.scenes.base import Scene
+from simulation.worker.scenes.base import Scene
 
 logger = logging.getLogger(__name__)
 

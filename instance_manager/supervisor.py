@@ -26,8 +26,8 @@ from instance_manager.lifecycle import LIVE, State
 from instance_manager.models import LEASE_HEADER
 from services.errors import InvalidInput, NotFound
 from services.process import end_leftovers
-from services.worker.scenes import BUILTIN_SCENES, load_scene_class, resolve
-from services.worker.scenes.base import Scene
+from simulation.worker.scenes import BUILTIN_SCENES, load_scene_class, resolve
+from simulation.worker.scenes.base import Scene
 
 logger = logging.getLogger(__name__)
 

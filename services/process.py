@@ -51,7 +51,7 @@ class Spawned:
     pid_file: Path | None
 
 
-def spawn_worker(run_dir: Path, instance_id: str, *, module: str = "services.worker",
+def spawn_worker(run_dir: Path, instance_id: str, *, module: str = "simulation.worker",
                  log_path: Path | None = None, env: dict[str, str] | None = None) -> Spawned:
     """Start ``python -m <module>`` with one end of a socket pair; stdout/stderr go to ``log_path``
     (or nowhere). Writes ``<run_dir>/<pid>.pid`` holding the tag."""

@@ -23,8 +23,8 @@ from pydantic import ValidationError
 from agent.envs import scene_api
 from agent.errors import InstanceRestarted, InvalidAction, NoCapacity, WorkerFault
 from services.errors import InvalidInput
-from services.worker.scenes import load_scene_class
-from services.worker.scenes.base import Scene
+from simulation.worker.scenes import load_scene_class
+from simulation.worker.scenes.base import Scene
 
 logger = logging.getLogger(__name__)
 

@@ -14,7 +14,7 @@ import numpy as np
 
 SCENE = "block_stacking"
 #: scene class for the in-process backend (the kit's registry entry names the same class)
-SCENE_TARGET = "services.worker.scenes.block_stacking:BlockStackingScene"
+SCENE_TARGET = "simulation.worker.scenes.block_stacking:BlockStackingScene"
 
 RESET_COMMAND = "reset"
 STEP_COMMAND = "act"

@@ -157,7 +157,7 @@ def test_growth_measure_stack_or_height() -> None:
 # ------------------------------------------------------------------ the real scene, adversarial actions
 @pytest.fixture(scope="module")
 def scene(tmp_path_factory: pytest.TempPathFactory):
-    from services.worker.scenes.block_stacking import BlockStackingConfig, BlockStackingScene
+    from simulation.worker.scenes.block_stacking import BlockStackingConfig, BlockStackingScene
 
     s = BlockStackingScene(BlockStackingConfig(), tmp_path_factory.mktemp("scene"))
     yield s
@@ -165,20 +165,20 @@ def scene(tmp_path_factory: pytest.TempPathFactory):
 
 
 def _step(scene, action: list[float]):
-    from services.worker.scenes.block_stacking import ActArgs
+    from simulation.worker.scenes.block_stacking import ActArgs
 
     step = parse_step(scene.act(ActArgs(action=list(action))))
     return step, shaped_reward(step)
 
 
 def _reset(scene, seed: int = 0) -> None:
-    from services.worker.scenes.block_stacking import ResetArgs
+    from simulation.worker.scenes.block_stacking import ResetArgs
 
     scene.reset(ResetArgs(seed=seed))
 
 
 def test_real_stuck_block_earns_no_control_reward(scene) -> None:
-    from services.worker.scenes.block_stacking import ACTION_SPAN
+    from simulation.worker.scenes.block_stacking import ACTION_SPAN
     from tests.support.poses import action_at, joints_at
 
     _reset(scene)
@@ -198,7 +198,7 @@ def test_real_block_turned_a_quarter_earns_the_full_angle_term(scene, monkeypatc
 
     import pybullet as p
 
-    from services.sim import world
+    from simulation.sim import world
     from tests.support.poses import action_at
 
     create = world.create_block
@@ -232,7 +232,7 @@ def test_real_source_and_off_field_drops_never_pay_growth(scene) -> None:
 
 
 def test_corners_and_faces_of_the_action_space_earn_growth_only_for_a_stack_on_the_field(scene) -> None:
-    from services.worker.scenes.block_stacking import NoArgs
+    from simulation.worker.scenes.block_stacking import NoArgs
 
     _reset(scene)
     for corner in itertools.product((-1.0, 1.0), repeat=6):  # every corner collides (measured): the penalty only

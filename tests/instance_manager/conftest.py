@@ -83,7 +83,7 @@ class Manager:
         found = []
         for proc in psutil.process_iter(["pid", "cmdline"]):
             try:
-                if "services.worker" in " ".join(proc.info["cmdline"] or ()) and \
+                if "simulation.worker" in " ".join(proc.info["cmdline"] or ()) and \
                         proc.environ().get("DEEPBUILDER_WORKER_TAG", "").startswith(tag) and \
                         proc.status() != psutil.STATUS_ZOMBIE:
                     found.append(proc.pid)

@@ -12,7 +12,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from services.worker.scenes.base import NoArgs, Scene, SceneConfig, command
+from simulation.worker.scenes.base import NoArgs, Scene, SceneConfig, command
 
 TEST_SCENES = {
     "crashy": "tests.instance_manager.scenes:CrashyScene",

@@ -24,9 +24,9 @@ from schemathesis import GenerationMode
 
 from instance_manager.config import Settings
 from instance_manager.main import create_app
-from services.worker.scenes.base import Scene
-from services.worker.scenes.block_drop import BlockDropScene
-from services.worker.scenes.block_stacking import BlockStackingScene
+from simulation.worker.scenes.base import Scene
+from simulation.worker.scenes.block_drop import BlockDropScene
+from simulation.worker.scenes.block_stacking import BlockStackingScene
 from tests.instance_manager.conftest import AUTH, LEASE, Manager
 from tests.support.fuzz import CHECKS, cases, check_reply, deterministic, operations
 

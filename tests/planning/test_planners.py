@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from services.planning import PLANNERS, PlannerUnavailable, UnknownPlanner, bitrrt_available, plan
-from services.sim.cell import Cell
+from simulation.planning import PLANNERS, PlannerUnavailable, UnknownPlanner, bitrrt_available, plan
+from simulation.sim.cell import Cell
 
 ROOT = Path(__file__).resolve().parents[2]
 LO, HI = (-3.0, -3.0), (3.0, 3.0)
@@ -80,8 +80,8 @@ def test_callback_errors_propagate() -> None:
 
 def test_missing_extension_says_how_to_build_it() -> None:
     code = (
-        "import sys; sys.modules['services.planning._bitrrt'] = None\n"
-        "from services.planning import plan, PlannerUnavailable\n"
+        "import sys; sys.modules['simulation.planning._bitrrt'] = None\n"
+        "from simulation.planning import plan, PlannerUnavailable\n"
         "try:\n    plan('BiTRRT', (0,), (1,), (0,), (1,), lambda q: True)\n"
         "except PlannerUnavailable as e:\n    print('ERR', e.status, e.detail)\n"
     )

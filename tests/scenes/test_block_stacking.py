@@ -11,10 +11,10 @@ import pybullet as p
 import pytest
 from pydantic import ValidationError
 
-from services.sim import world
-from services.worker.scenes import BUILTIN_SCENES, load_scene_class
-from services.worker.scenes.base import NoArgs
-from services.worker.scenes.block_stacking import (
+from simulation.sim import world
+from simulation.worker.scenes import BUILTIN_SCENES, load_scene_class
+from simulation.worker.scenes.base import NoArgs
+from simulation.worker.scenes.block_stacking import (
     ACTION_SPAN,
     ActArgs,
     BlockStackingConfig,
@@ -290,7 +290,7 @@ def test_blocks_on_the_source_and_beside_a_tower_count_for_nothing(scene: BlockS
 def test_block_angle_respects_the_square_blocks_symmetry(scene: BlockStackingScene, monkeypatch) -> None:
     """A block released turned 90 deg about its vertical axis occupies the same volume: angle ~0, not 90 deg.
     Turned 90 deg + 0.05 rad (it still fits between the open fingers) it is 0.05 rad off."""
-    from services.worker.scenes import block_stacking as mod
+    from simulation.worker.scenes import block_stacking as mod
 
     create = world.create_block
     turn: list[float] = [math.pi / 2]
@@ -312,7 +312,7 @@ def test_block_angle_respects_the_square_blocks_symmetry(scene: BlockStackingSce
 
 
 def test_box_symmetries() -> None:
-    from services.worker.scenes.block_stacking import box_symmetries, symmetric_angle
+    from simulation.worker.scenes.block_stacking import box_symmetries, symmetric_angle
 
     assert len(box_symmetries((0.12, 0.12, 0.08))) == 8
     assert len(box_symmetries((0.1, 0.2, 0.3))) == 4

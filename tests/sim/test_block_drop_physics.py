@@ -12,10 +12,10 @@ import pytest
 
 from services.errors import InvalidInput
 from services.schemas import Pose
-from services.sim import world
-from services.sim.heightfield import PlayField, height_field
-from services.worker.scenes.base import NoArgs
-from services.worker.scenes.block_drop import BlockDropConfig, BlockDropScene, DropArgs, ResetArgs, ScreenshotArgs
+from simulation.sim import world
+from simulation.sim.heightfield import PlayField, height_field
+from simulation.worker.scenes.base import NoArgs
+from simulation.worker.scenes.block_drop import BlockDropConfig, BlockDropScene, DropArgs, ResetArgs, ScreenshotArgs
 
 
 @pytest.fixture

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from services.sim.cell import Cell, CellSpec
+from simulation.sim.cell import Cell, CellSpec
 
 PI = math.pi
 BLOCK = (0.12, 0.12, 0.08)

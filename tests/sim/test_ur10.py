@@ -8,7 +8,7 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from services.sim.ur10 import (
+from simulation.sim.ur10 import (
     DH_A,
     DH_ALPHA,
     DH_D,
@@ -116,7 +116,7 @@ def test_ik_round_trip() -> None:
 
 
 def test_static_arm_bodies_match_the_urdf() -> None:
-    from services.sim.arm_bodies import ArmBodies
+    from simulation.sim.arm_bodies import ArmBodies
 
     c = p.connect(p.DIRECT)
     try:
@@ -169,7 +169,7 @@ def test_link_frames_match_pybullet(robot) -> None:
 def test_quat_from_matrix_matches_scipy() -> None:
     from scipy.spatial.transform import Rotation
 
-    from services.sim.ur10 import quat_from_matrix
+    from simulation.sim.ur10 import quat_from_matrix
 
     for r in Rotation.random(200, random_state=1):
         q = quat_from_matrix(r.as_matrix())

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from services.sim.ur10 import solve_ik
-from services.worker.scenes.block_stacking import ACTION_SPAN
+from simulation.sim.ur10 import solve_ik
+from simulation.worker.scenes.block_stacking import ACTION_SPAN
 
 DOWN = np.diag([1.0, -1.0, -1.0])  # TCP z pointing down
 STARTS = ([0, -1.0, 1.5, -2.0, -1.57, 0], [0, -0.5, 1.0, -2.0, -1.57, 0], [0.5, -1.3, 1.9, -2.2, -1.57, 0])

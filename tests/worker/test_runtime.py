@@ -1,4 +1,4 @@
-"""The worker runtime in a real ``python -m services.worker`` process."""
+"""The worker runtime in a real ``python -m simulation.worker`` process."""
 
 from __future__ import annotations
 
@@ -113,7 +113,7 @@ async def test_crash_mid_call_surfaces_as_worker_gone(worker: tuple, tmp_path: P
 
 async def test_block_drop_scene_in_a_worker(worker: tuple, tmp_path: Path) -> None:
     conn, _, _ = worker
-    result = await _init(conn, tmp_path, "services.worker.scenes.block_drop:BlockDropScene")
+    result = await _init(conn, tmp_path, "simulation.worker.scenes.block_drop:BlockDropScene")
     assert result["scene"] == "block_drop"  # type: ignore[index]
     out, health = await conn.call("drop", {"pose": {"position": [0.1, 0.1, 0.2]}}, 10)
     assert out["rested"] and health is None

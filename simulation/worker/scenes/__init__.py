@@ -11,11 +11,11 @@ import importlib
 from functools import cache
 
 from services.errors import NotFound
-from services.worker.scenes.base import Scene
+from simulation.worker.scenes.base import Scene
 
 BUILTIN_SCENES: dict[str, str] = {
-    "block_drop": "services.worker.scenes.block_drop:BlockDropScene",
-    "block_stacking": "services.worker.scenes.block_stacking:BlockStackingScene",
+    "block_drop": "simulation.worker.scenes.block_drop:BlockDropScene",
+    "block_stacking": "simulation.worker.scenes.block_stacking:BlockStackingScene",
 }
 
 

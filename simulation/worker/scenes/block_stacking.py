@@ -3,18 +3,18 @@
 One ``act`` answers one action: 6 joint angles normalised to [-1, 1] (axes 1-2 span +-90 deg, axes 3-6
 +-180 deg; values outside are clipped and ``clipped`` says so). In order, as in the paper:
 
-1. P1: collision check of the action pose holding a block (:class:`services.sim.cell.Cell`), classed
+1. P1: collision check of the action pose holding a block (:class:`simulation.sim.cell.Cell`), classed
    ``self`` / ``static`` / ``dynamic`` / ``none``; a collision ends the action.
 2. P2: a joint-space path from home with the configured planner (BiTRRT by default). When the straight
    joint-space segment is collision-free it *is* a path, and it is used (``plan.direct``); otherwise the
    planner searches. No path: ``reachable`` is False and the action ends.
 3. The block appears in the gripper at the pose, the fingers open, physics (1/240 s steps) runs until every
    block rests (with a cap); resting blocks then sleep until something touches them. The arm is a set of
-   static bodies in that world (:mod:`services.sim.arm_bodies`). With ``analytic_fall`` the free fall is
-   computed in closed form (:mod:`services.sim.drop`; off by default: it saves nothing here). A block still
+   static bodies in that world (:mod:`simulation.sim.arm_bodies`). With ``analytic_fall`` the free fall is
+   computed in closed form (:mod:`simulation.sim.drop`; off by default: it saves nothing here). A block still
    touching the robot at rest is ``stuck``; it goes home with the gripper and leaves the world.
 4. The reply: 12 x 12 height field, the stack measure before/after (blocks in the tallest connected stack on
-   the play field, :mod:`services.sim.stacks`) and the tower height (top of the highest block of a stack on the
+   the play field, :mod:`simulation.sim.stacks`) and the tower height (top of the highest block of a stack on the
    field), the tip (top of the tallest stack), TCP pose, TCP-tip distance, TCP-block distance and angle (up to
    the block's symmetry: a 12 x 12 x 8 cm block looks the same turned 90 deg about its vertical axis), stuck,
    collapsed and grew (by the stack; ``height_grew`` by the height), block count, collision class, timings.
@@ -37,16 +37,16 @@ import pybullet as p
 from pydantic import BaseModel, ConfigDict, Field
 
 from services.errors import InvalidInput
-from services.planning import plan
-from services.sim import world
-from services.sim.arm_bodies import ArmBodies
-from services.sim.cell import Cell, CellSpec
-from services.sim.drop import fall_until_near
-from services.sim.heightfield import PlayField, height_field
-from services.sim.render import Camera, render_rgb, save_png
-from services.sim.stacks import StackMeasure, measure_stacks
-from services.sim.ur10 import quat_from_matrix
-from services.worker.scenes.base import NoArgs, Scene, SceneConfig, command
+from simulation.planning import plan
+from simulation.sim import world
+from simulation.sim.arm_bodies import ArmBodies
+from simulation.sim.cell import Cell, CellSpec
+from simulation.sim.drop import fall_until_near
+from simulation.sim.heightfield import PlayField, height_field
+from simulation.sim.render import Camera, render_rgb, save_png
+from simulation.sim.stacks import StackMeasure, measure_stacks
+from simulation.sim.ur10 import quat_from_matrix
+from simulation.worker.scenes.base import NoArgs, Scene, SceneConfig, command
 
 log = logging.getLogger(__name__)
 
@@ -190,7 +190,7 @@ class BlockStackingScene(Scene):
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half.tolist(), rgbaColor=(0.3, 0.5, 0.7, 1),
                                   physicsClientId=c)
         self.source = p.createMultiBody(0.0, col, vis, self.cell.source_center.tolist(), physicsClientId=c)
-        # the arm as static bodies: kinematic in this world, and cheap to step (see services.sim.arm_bodies)
+        # the arm as static bodies: kinematic in this world, and cheap to step (see simulation.sim.arm_bodies)
         self.arm = ArmBodies(c, lateral_friction=self.cfg.friction, restitution=self.cfg.restitution)
         self.blocks: list[int] = []
         self._last_stacks: tuple[tuple[int, ...], StackMeasure] | None = None
@@ -379,7 +379,7 @@ class BlockStackingScene(Scene):
 
     # ------------------------------------------------------------------ measurement
     def _stacks(self) -> StackMeasure:
-        """The stack measure of the world now (blocks on the play field only; see :mod:`services.sim.stacks`).
+        """The stack measure of the world now (blocks on the play field only; see :mod:`simulation.sim.stacks`).
         Remembered for the next act's "before": nothing moves between two acts."""
         m = measure_stacks(self.client, self.blocks, self.table, self.field)
         self._last_stacks = (tuple(self.blocks), m)

@@ -1,6 +1,6 @@
 """Joint-space motion planners chosen by name: OMPL's BiTRRT (the paper's) and RRTConnect.
 
-BiTRRT comes from the small pybind11 extension ``services.planning._bitrrt`` (built by
+BiTRRT comes from the small pybind11 extension ``simulation.planning._bitrrt`` (built by
 ``native/bitrrt/build.sh`` against Debian's OMPL 1.5, because the ompl 2.0.1 wheel has no BiTRRT binding);
 RRTConnect comes from the ompl 2.0.1 wheel. Both answer the same question -- is there a collision-free
 path from ``start`` to ``goal`` -- and return the unsmoothed path: the scene needs existence, not a nice path.
@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from services.planning.errors import PlannerUnavailable, UnknownPlanner
+from simulation.planning.errors import PlannerUnavailable, UnknownPlanner
 
 log = logging.getLogger(__name__)
 
@@ -51,10 +51,10 @@ class PlanResult:
 def bitrrt_module() -> ModuleType:
     """The compiled BiTRRT binding, or :class:`PlannerUnavailable` saying how to build it."""
     try:
-        return import_module("services.planning._bitrrt")
+        return import_module("simulation.planning._bitrrt")
     except ImportError as exc:
         raise PlannerUnavailable(
-            f"expected the compiled BiTRRT extension services/planning/_bitrrt*.so, got none ({exc}); {BUILD_HINT}",
+            f"expected the compiled BiTRRT extension simulation/planning/_bitrrt*.so, got none ({exc}); {BUILD_HINT}",
         ) from exc
 
 

@@ -20,8 +20,8 @@ from pydantic import ValidationError
 
 from services.errors import DeepbuilderError
 from services.protocol import BlockingChannel, ProtocolError
-from services.worker.scenes import load_scene_class
-from services.worker.scenes.base import Scene
+from simulation.worker.scenes import load_scene_class
+from simulation.worker.scenes.base import Scene
 
 logger = logging.getLogger(__name__)
 

@@ -1,4 +1,4 @@
-"""Entry point of a simulation worker: ``python -m services.worker`` (started by the manager).
+"""Entry point of a simulation worker: ``python -m simulation.worker`` (started by the manager).
 
 The socket's fd comes in ``DEEPBUILDER_WORKER_FD``; stdout is not used for the protocol.
 """
@@ -13,7 +13,7 @@ import sys
 from services.logging import configure_logging
 from services.process import FD_ENV, PARENT_ENV, set_parent_death_signal
 from services.protocol import BlockingChannel
-from services.worker.runtime import WorkerRuntime
+from simulation.worker.runtime import WorkerRuntime
 
 
 def main() -> int:

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from services.sim.ur10 import ARM_JOINTS, TCP_OFFSET, Joints, UR10Spec, dh_fk, load
+from simulation.sim.ur10 import ARM_JOINTS, TCP_OFFSET, Joints, UR10Spec, dh_fk, load
 
 log = logging.getLogger(__name__)
 

@@ -18,10 +18,10 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from services.errors import InvalidInput
 from services.schemas import Pose
-from services.sim import world
-from services.sim.heightfield import PlayField, height_field
-from services.sim.render import Camera, render_rgb, save_png
-from services.worker.scenes.base import NoArgs, Scene, SceneConfig, command
+from simulation.sim import world
+from simulation.sim.heightfield import PlayField, height_field
+from simulation.sim.render import Camera, render_rgb, save_png
+from simulation.worker.scenes.base import NoArgs, Scene, SceneConfig, command
 
 Length = Annotated[float, Field(gt=0.005, le=2.0)]
 

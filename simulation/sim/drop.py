@@ -15,7 +15,7 @@ from collections.abc import Sequence
 
 import pybullet as p
 
-from services.sim.world import GRAVITY
+from simulation.sim.world import GRAVITY
 
 #: stop the shortcut this close (m) to the nearest body, and keep this margin when moving
 NEAR = 0.015

@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from services.sim.heightfield import PlayField
+from simulation.sim.heightfield import PlayField
 
 
 @dataclass(frozen=True)

@@ -3,8 +3,8 @@
 In a physics world the arm is kinematic: it holds a pose while blocks fall. A pybullet multibody with
 massless links costs 40-200 us per step even with nothing near it (measured here, see
 ``bench/RESULTS.md``); static bodies cost next to nothing, are exactly as immovable, and collide
-with blocks the same way. The shapes are those of :mod:`services.sim.ur10`'s URDF, placed with
-:func:`services.sim.ur10.link_frames`.
+with blocks the same way. The shapes are those of :mod:`simulation.sim.ur10`'s URDF, placed with
+:func:`simulation.sim.ur10.link_frames`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from collections.abc import Iterable
 
 import pybullet as p
 
-from services.sim.ur10 import Joints, Shape, arm_shapes, link_frames, quat_from_matrix, tool_shapes
+from simulation.sim.ur10 import Joints, Shape, arm_shapes, link_frames, quat_from_matrix, tool_shapes
 
 _KINDS = {"box": p.GEOM_BOX, "cylinder": p.GEOM_CYLINDER, "capsule": p.GEOM_CAPSULE}
 _COLORS = {"gripper_body": (0.15, 0.15, 0.17, 1.0), "finger_left": (0.2, 0.2, 0.22, 1.0),
