@@ -24,7 +24,7 @@ from instance_manager.errors import CallTimeout, NotRunning, QueueFull, StaleGen
 from instance_manager.lifecycle import State, check_transition
 from services.process import Spawned, signal_group, spawn_worker
 from services.protocol import AsyncWorkerConnection, WorkerGone
-from simulation.worker.scenes.base import Scene
+from simulation.worker.scenes.spec import SceneSpec
 
 logger = logging.getLogger(__name__)
 
@@ -32,13 +32,14 @@ EmitEvent = Callable[..., Any]
 
 
 class Instance:
-    def __init__(self, instance_id: str, session: str, scene_name: str, scene_target: str,
-                 scene_cls: type[Scene], config: dict[str, Any], settings: Settings, emit: EmitEvent) -> None:
+    def __init__(self, instance_id: str, session: str, scene_name: str, spec: SceneSpec, config: dict[str, Any],
+                 settings: Settings, emit: EmitEvent) -> None:
         self.id = instance_id
         self.session = session
         self.scene_name = scene_name
-        self.scene_target = scene_target
-        self.scene_cls = scene_cls
+        #: what the manager knows of the scene (its config and commands); the worker hosts ``spec.scene``
+        self.spec = spec
+        self.scene_target = spec.scene
         self.config = config
         self.settings = settings
         self._emit = emit

@@ -26,8 +26,7 @@ from instance_manager.lifecycle import LIVE, State
 from instance_manager.models import LEASE_HEADER
 from services.errors import InvalidInput, NotFound
 from services.process import end_leftovers
-from simulation.worker.scenes import BUILTIN_SCENES, load_scene_class, resolve
-from simulation.worker.scenes.base import Scene
+from simulation.worker.scenes.spec import BUILTIN_SPECS, SceneSpec, load_spec
 
 logger = logging.getLogger(__name__)
 
@@ -35,7 +34,9 @@ logger = logging.getLogger(__name__)
 class Supervisor:
     def __init__(self, settings: Settings) -> None:
         self.settings = settings
-        self.registry: dict[str, str] = {**BUILTIN_SCENES, **settings.extra_scenes}
+        #: scene name -> its spec (``"module:SPEC"``, or a light Scene class such as the test scenes): the manager
+        #: validates against specs and never imports a scene's engine
+        self.registry: dict[str, str] = {**BUILTIN_SPECS, **settings.extra_scenes}
         self.events = EventLog(settings.event_capacity)
         self.instances: dict[str, Instance] = {}
         self._create_lock = asyncio.Lock()
@@ -126,14 +127,18 @@ class Supervisor:
             self._reaping.discard(inst.id)
 
     # ------------------------------------------------------------------ scenes
-    def scene_class(self, name: str) -> type[Scene]:
-        return resolve(name, self.registry)
+    def scene_spec(self, name: str) -> SceneSpec:
+        try:
+            target = self.registry[name]
+        except KeyError:
+            raise NotFound(f"expected a scene in {sorted(self.registry)}, got {name!r}", code="unknown_scene") from None
+        return load_spec(target)
 
     def describe_scenes(self) -> dict[str, Any]:
         scenes, unavailable = [], []
         for name, target in sorted(self.registry.items()):
             try:
-                info = load_scene_class(target).describe()
+                info = load_spec(target).describe()
             except Exception as exc:
                 logger.warning("scene %s (%s) cannot be loaded: %s", name, target, exc)
                 unavailable.append({"name": name, "target": target, "error": f"{type(exc).__name__}: {exc}"})
@@ -188,16 +193,16 @@ class Supervisor:
 
         ``may_reuse`` is called with the live instance before it is returned (and before its config is
         compared): it raises when the request may not have it."""
-        cls = self.scene_class(scene)
+        spec = self.scene_spec(scene)
         try:
-            checked = cls.Config.model_validate(config).model_dump(mode="json")
+            checked = spec.config.model_validate(config).model_dump(mode="json")
         except Exception as exc:
             raise InvalidInput(f"config of scene {scene!r} is invalid: {exc}", code="invalid_config") from None
         inst: Instance | None = None
         async with self._create_lock:
             live = self._live_of(session, scene)
             if live is None:
-                inst = self._register(session, scene, cls, checked)
+                inst = self._register(session, scene, spec, checked)
         if live is not None or inst is None:
             assert live is not None
             if may_reuse is not None:
@@ -221,12 +226,12 @@ class Supervisor:
                 return inst  # generation 0: registered, its start not yet begun
         return None
 
-    def _register(self, session: str, scene: str, cls: type[Scene], checked: dict[str, Any]) -> Instance:
+    def _register(self, session: str, scene: str, spec: SceneSpec, checked: dict[str, Any]) -> Instance:
         """Add a new instance, replacing the session's dead one of that scene."""
         for stale_id in [i.id for i in self.instances.values() if i.session == session and i.scene_name == scene]:
             self.instances.pop(stale_id)
         self._check_capacity()
-        inst = Instance(uuid.uuid4().hex[:12], session, scene, self.registry[scene], cls, checked,
+        inst = Instance(uuid.uuid4().hex[:12], session, scene, spec, checked,
                         self.settings, self.events.add)
         self.instances[inst.id] = inst
         return inst

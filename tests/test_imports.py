@@ -1,30 +1,35 @@
 """Imports point one way (ARCHITECTURE.md, "The parts"), read from the source with ``ast``.
 
 The kit ``services`` <- every service and the simulation; ``simulation`` -> the kit and ``geometry_service.lib``;
-``agent`` -> the kit and ``simulation`` (its in-process backend), never a service package. Imports inside
-functions count as much as those at the top of a module.
+``agent`` -> the kit and ``simulation`` (its in-process backend), never a service package; ``instance_manager`` ->
+the kit and only the scenes' light specs of ``simulation`` (``simulation.worker.scenes.spec`` and ``*_spec``), which
+import pydantic, the stdlib, the kit and each other only. Imports inside functions count as much as those at the top
+of a module.
 """
 
 from __future__ import annotations
 
 import ast
+import sys
+from fnmatch import fnmatchcase
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 SERVICE_PACKAGES = ("instance_manager", "geometry_service", "fieldbus_gateway")
+#: the scene specs the manager may import (a ``*`` stands for one part of a dotted name)
+SCENE_SPECS = ("simulation.worker.scenes.spec", "simulation.worker.scenes.*_spec")
 
-# package -> module prefixes it must not import ("x" forbids x and x.*), and prefixes allowed inside those
+# package -> module prefixes it must not import ("x" forbids x and x.*), and prefixes allowed inside those (a "*"
+# matches within one part of the name)
 RULES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "services": ((*SERVICE_PACKAGES, "agent", "simulation"), ()),
     # the simulation may use the geometry library in-process, never the geometry service's API or app
     "simulation": (("instance_manager", "fieldbus_gateway", "agent", "geometry_service"), ("geometry_service.lib",)),
     "agent": (SERVICE_PACKAGES, ()),
-    # instance_manager -> simulation is still allowed: the manager imports the scene classes to validate a call's
-    # args. Issue 10's second step (the manager learns the commands' JSON Schemas from the worker) removes it;
-    # then add "simulation" here.
-    "instance_manager": (("geometry_service", "fieldbus_gateway", "agent"), ()),
+    # the manager supervises and does not simulate: it validates a call's args against the scenes' light specs
+    "instance_manager": (("geometry_service", "fieldbus_gateway", "agent", "simulation"), SCENE_SPECS),
     "geometry_service": (("instance_manager", "fieldbus_gateway", "agent", "simulation"), ()),
     "fieldbus_gateway": (("instance_manager", "geometry_service", "agent", "simulation"), ()),
 }
@@ -49,6 +54,9 @@ def imported_modules(source: str, module: str, *, is_package: bool = False) -> s
 
 
 def _matches(name: str, prefix: str) -> bool:
+    if "*" in prefix:  # a pattern: the name or one of its parents matches it part by part
+        parts, want = name.split("."), prefix.split(".")
+        return len(parts) >= len(want) and all(fnmatchcase(p, w) for p, w in zip(parts, want, strict=False))
     return name == prefix or name.startswith(prefix + ".")
 
 
@@ -96,6 +104,14 @@ def test_imports_point_one_way(package: str) -> None:
     ("simulation", "simulation.sim.cell", "import fieldbus_gateway.client\n"),
     ("agent", "agent.envs.backends", "from instance_manager.models import CallRequest\n"),
     ("agent", "agent.envs.backends", "import geometry_service.lib.sdf\n"),
+    ("instance_manager", "instance_manager.supervisor", "from simulation.worker.scenes import BUILTIN_SCENES\n"),
+    ("instance_manager", "instance_manager.instance", "from simulation.worker.scenes.base import Scene\n"),
+    ("instance_manager", "instance_manager.supervisor", "import simulation.worker.scenes.block_stacking\n"),
+    ("instance_manager", "instance_manager.api.routes.instances",
+     "def f():\n    from simulation.worker.scenes.block_drop import DropArgs\n"),
+    ("instance_manager", "instance_manager.supervisor", "from simulation.sim.cell_spec import CellSpec\n"),
+    ("instance_manager", "instance_manager.supervisor", "import simulation.worker.scenes.printing.cell_spec\n"),
+    ("instance_manager", "instance_manager.supervisor", "from simulation.worker import runtime\n"),
 ])
 def test_a_wrong_import_is_caught(package: str, module: str, source: str) -> None:
     assert violations(package, source, module), f"{source!r} in {module} should break the rules"
@@ -106,6 +122,9 @@ def test_a_wrong_import_is_caught(package: str, module: str, source: str) -> Non
     ("simulation", "simulation.worker.scenes.printing", "from geometry_service import lib\n"),
     ("simulation", "simulation.sim.cell", "from services.errors import InvalidInput\nfrom . import world\n"),
     ("agent", "agent.envs.backends", "from simulation.worker.scenes import load_scene_class\n"),
+    ("instance_manager", "instance_manager.supervisor", "from simulation.worker.scenes.spec import SceneSpec\n"),
+    ("instance_manager", "instance_manager.supervisor",
+     "from simulation.worker.scenes.block_stacking_spec import ActArgs\nimport simulation.worker.scenes.spec\n"),
 ])
 def test_an_allowed_import_passes(package: str, module: str, source: str) -> None:
     assert violations(package, source, module) == []
@@ -114,3 +133,22 @@ def test_an_allowed_import_passes(package: str, module: str, source: str) -> Non
 def test_relative_imports_are_resolved() -> None:
     assert "services.errors" in imported_modules("from ..errors import X\n", "services.protocol.x")
     assert "agent.envs.rewards" in imported_modules("from . import rewards\n", "agent.envs", is_package=True)
+
+
+def _spec_modules() -> list[tuple[Path, str, bool]]:
+    return [m for m in modules_of("simulation") if any(_matches(m[1], p) for p in SCENE_SPECS)]
+
+
+def test_scene_specs_are_light() -> None:
+    """What the manager may import stays light: the stdlib, pydantic, the kit and other specs (no engine)."""
+    specs = _spec_modules()
+    assert {"simulation.worker.scenes.spec", "simulation.worker.scenes.block_stacking_spec"} <= {m for _, m, _ in specs}
+    bad = []
+    for path, module, is_package in specs:
+        for name in sorted(imported_modules(path.read_text(), module, is_package=is_package)):
+            top = name.split(".")[0]
+            if top in sys.stdlib_module_names or top in {"__future__", "pydantic", "services"}:
+                continue
+            if not any(_matches(name, p) for p in SCENE_SPECS):
+                bad.append(f"{module} imports {name}")
+    assert not bad, "a scene spec must stay light (the manager imports it):\n" + "\n".join(bad)

@@ -28,6 +28,7 @@ from services.app import OrjsonResponse
 from services.auth import TokenDep
 from services.errors import Forbidden, InvalidInput, NotFound
 from services.openapi import error_responses
+from simulation.worker.scenes.spec import SceneSpec
 
 router = APIRouter(prefix="/instances", tags=["instances"], responses=error_responses(422))
 
@@ -165,21 +166,28 @@ async def call_instance(instance_id: str, request: Request) -> OrjsonResponse:
         req = CallRequest.model_validate(data)
     except ValidationError as exc:
         raise InvalidInput(_validation_text(exc), code="validation_error") from None
-    spec = inst.scene_cls.commands.get(req.command)
-    if spec is None:
-        raise NotFound(f"expected a command of scene {inst.scene_name!r} in {sorted(inst.scene_cls.commands)}, "
-                       f"got {req.command!r}", code="unknown_command")
-    try:
-        # strict JSON-mode validation: what the args' JSON Schema says, no lax coercion (false is no seed)
-        spec[1].model_validate_json(orjson.dumps(req.args), strict=True)
-    except ValidationError as exc:
-        raise InvalidInput(f"args of {req.command!r}: {_validation_text(exc)}", code="invalid_args") from None
+    check_args(inst.scene_name, inst.spec, req.command, req.args)
     timeout = _timeout(settings, req.timeout_s, admin)
     result, generation, fault = await inst.call(req.command, req.args, req.generation, timeout)
     body: dict[str, Any] = {"id": inst.id, "generation": generation, "content": result}
     if fault:
         body["fault"] = fault
     return OrjsonResponse(body)
+
+
+def check_args(scene: str, spec: SceneSpec, command: str, args: dict[str, Any]) -> None:
+    """404 for a command the scene lacks, 422 for args its model refuses: all before the call reaches a worker.
+
+    Strict JSON-mode validation against the scene's spec (no engine imported): what the args' JSON Schema says, no
+    lax coercion (false is no seed)."""
+    found = spec.commands.get(command)
+    if found is None:
+        raise NotFound(f"expected a command of scene {scene!r} in {sorted(spec.commands)}, got {command!r}",
+                       code="unknown_command")
+    try:
+        found.args.model_validate_json(orjson.dumps(args), strict=True)
+    except ValidationError as exc:
+        raise InvalidInput(f"args of {command!r}: {_validation_text(exc)}", code="invalid_args") from None
 
 
 def _timeout(settings: Settings, asked: float | None, admin: bool) -> float:

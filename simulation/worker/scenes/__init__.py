@@ -2,7 +2,8 @@
 
 Entries are ``"module:Class"`` strings imported on first use, so that listing scenes
 stays cheap. Extra scenes (the test-only ones under ``tests/``) are added through the
-manager's settings, never by editing this table.
+manager's settings, never by editing this table. The manager reads each scene's light spec instead of
+its class (:data:`simulation.worker.scenes.spec.BUILTIN_SPECS`, the same names), so it imports no engine.
 """
 
 from __future__ import annotations

@@ -3,8 +3,12 @@
 A scene declares its ``Config`` (a pydantic model, validated when the instance starts)
 and its commands, each a method decorated with :func:`command` that takes one
 pydantic args model and returns JSON-able data (dicts, lists, numbers, numpy arrays).
-The manager reads the same declarations to answer ``GET /scenes`` and to validate a
-call's args before it reaches the worker.
+A built-in scene declares these in a light spec module (``spec = SPEC``, see
+:mod:`simulation.worker.scenes.spec`): the class takes its name, description and
+``Config`` from it, its commands' docs too, and refuses to be defined when its
+decorated commands or their models differ from the spec's. A class without a declared
+spec gets one derived from its declarations. The manager reads only the specs to answer
+``GET /scenes`` and to validate a call's args before it reaches the worker.
 """
 
 from __future__ import annotations
@@ -13,19 +17,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, ClassVar, TypeVar
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel
+
+from simulation.worker.scenes.spec import PING, CommandSpec, NoArgs, SceneConfig, SceneSpec
+
+__all__ = ["NoArgs", "Scene", "SceneConfig", "SceneSpec", "command"]
 
 F = TypeVar("F", bound=Callable[..., Any])
-
-
-class NoArgs(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-
-
-class SceneConfig(BaseModel):
-    """Base of every scene's config: unknown keys are refused."""
-
-    model_config = ConfigDict(extra="forbid")
 
 
 def command(args: type[BaseModel] = NoArgs, *, name: str | None = None, doc: str | None = None) -> Callable[[F], F]:
@@ -39,23 +37,43 @@ def command(args: type[BaseModel] = NoArgs, *, name: str | None = None, doc: str
 
 
 class Scene:
-    """Base class of scenes. Subclasses set ``name``, ``description``, ``Config`` and decorate commands."""
+    """Base class of scenes. Subclasses set ``spec`` (or ``name``, ``description``, ``Config``) and decorate
+    commands."""
 
     name: ClassVar[str]
     description: ClassVar[str] = ""
     Config: ClassVar[type[SceneConfig]] = SceneConfig
     #: filled by ``__init_subclass__``: command name -> (method name, args model, doc)
     commands: ClassVar[dict[str, tuple[str, type[BaseModel], str]]] = {}
+    #: declared by built-in scenes (their ``*_spec`` module), derived for the others by ``__init_subclass__``
+    spec: ClassVar[SceneSpec]
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         found: dict[str, tuple[str, type[BaseModel], str]] = {}
         for klass in reversed(cls.__mro__):
             for attr, value in vars(klass).items():
-                spec = getattr(value, "__scene_command__", None)
-                if spec is not None:
-                    found[spec[0]] = (attr, spec[1], spec[2])
+                mark = getattr(value, "__scene_command__", None)
+                if mark is not None:
+                    found[mark[0]] = (attr, mark[1], mark[2])
+            declared = vars(klass).get("spec")
+            if isinstance(declared, SceneSpec):  # its docs are the public ones
+                found = {c: (attr, model, declared.commands[c].doc if c in declared.commands else doc)
+                         for c, (attr, model, doc) in found.items()}
         cls.commands = found
+        declared = vars(cls).get("spec")
+        if isinstance(declared, SceneSpec):
+            cls.name, cls.description, cls.Config = declared.name, declared.description, declared.config
+            ours = {c: model for c, (_, model, _) in found.items()}
+            theirs = {c: s.args for c, s in declared.commands.items()}
+            if ours != theirs:
+                raise TypeError(f"expected the commands of {cls.__qualname__} to be those of its spec "
+                                f"{declared.name!r}: {sorted(theirs)} with their args models, got {sorted(ours)}")
+        else:
+            cls.spec = SceneSpec(
+                name=getattr(cls, "name", cls.__name__), description=cls.description, config=cls.Config,
+                commands={c: CommandSpec(model, doc) for c, (_, model, doc) in found.items()},
+                scene=f"{cls.__module__}:{cls.__qualname__}")
 
     def __init__(self, config: SceneConfig, session_dir: Path) -> None:
         self.config = config
@@ -66,9 +84,8 @@ class Scene:
         method_name, _, _ = self.commands[command_name]
         return getattr(self, method_name)(args)
 
-    @command(NoArgs)
+    @command(PING.args, doc=PING.doc)
     def ping(self, args: NoArgs) -> dict[str, Any]:
-        """A no-op round trip (every scene has it)."""
         return {"pong": True}
 
     def check_health(self) -> str | None:
@@ -82,13 +99,5 @@ class Scene:
 
     @classmethod
     def describe(cls) -> dict[str, Any]:
-        """The scene as ``GET /scenes`` shows it."""
-        return {
-            "name": cls.name,
-            "description": cls.description,
-            "config_schema": cls.Config.model_json_schema(),
-            "commands": {
-                cmd: {"doc": doc, "args_schema": model.model_json_schema()}
-                for cmd, (_, model, doc) in sorted(cls.commands.items())
-            },
-        }
+        """The scene as ``GET /scenes`` shows it (its spec's description)."""
+        return cls.spec.describe()

@@ -8,13 +8,11 @@ the play field. Screenshots (TinyRenderer) go to the session's directory.
 from __future__ import annotations
 
 import math
-import re
 import time
-from typing import Annotated, Any
+from typing import Any
 
 import numpy as np
 import pybullet as p
-from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from services.errors import InvalidInput
 from services.schemas import Pose
@@ -22,52 +20,17 @@ from simulation.sim import world
 from simulation.sim.heightfield import PlayField, height_field
 from simulation.sim.render import Camera, render_rgb, save_png
 from simulation.worker.scenes.base import NoArgs, Scene, SceneConfig, command
-
-Length = Annotated[float, Field(gt=0.005, le=2.0)]
-
-
-class BlockDropConfig(SceneConfig):
-    block_size: tuple[Length, Length, Length] = Field(default=(0.12, 0.12, 0.08), description="x, y, z in metres")
-    block_mass: float = Field(default=0.25, gt=0.0, le=50.0, description="kg")
-    friction: float = Field(default=0.6, ge=0.0, le=5.0, description="lateral friction of blocks and table")
-    restitution: float = Field(default=0.1, ge=0.0, le=1.0)
-    table_size: tuple[Annotated[float, Field(gt=0.2, le=10.0)], Annotated[float, Field(gt=0.2, le=10.0)]] = (1.6, 1.6)
-    table_height: float = Field(default=0.75, gt=0.0, le=3.0, description="floor below the table top at z = 0")
-    field_size: tuple[Annotated[float, Field(gt=0.1, le=10.0)], Annotated[float, Field(gt=0.1, le=10.0)]] = (1.2, 1.2)
-    field_cells: tuple[Annotated[int, Field(ge=1, le=256)], Annotated[int, Field(ge=1, le=256)]] = (12, 12)
-    max_blocks: int = Field(default=60, ge=1, le=500)
-
-
-class ResetArgs(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    seed: int | None = Field(default=None, ge=0, le=2**32 - 1)
-    random_blocks: int = Field(default=0, ge=0, le=30, description="blocks dropped at random poses after the reset")
-
-
-class DropArgs(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    pose: Pose
-    max_time_s: float = Field(default=5.0, gt=0.0, le=30.0, description="simulated-time cap for coming to rest")
-
-
-class ScreenshotArgs(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    width: int = Field(default=256, ge=16, le=1280)
-    height: int = Field(default=256, ge=16, le=960)
-    name: str | None = Field(default=None, description="file stem; letters, digits, '_', '-', '.'")
-
-    @field_validator("name")
-    @classmethod
-    def _safe(cls, v: str | None) -> str | None:
-        if v is not None and not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}", v):
-            raise ValueError(f"expected 1-64 of [A-Za-z0-9_.-] not starting with '.', got {v!r}")
-        return v
+from simulation.worker.scenes.block_drop_spec import (  # re-exported: the models live in the spec
+    SPEC,
+    BlockDropConfig,
+    DropArgs,
+    ResetArgs,
+    ScreenshotArgs,
+)
 
 
 class BlockDropScene(Scene):
-    name = "block_drop"
-    description = "Table and 12 x 12 x 8 cm blocks: drop a block at a pose, read poses and the 12 x 12 height field."
-    Config = BlockDropConfig
+    spec = SPEC  # name, description, Config and the commands' args and docs
 
     def __init__(self, config: SceneConfig, session_dir: Any) -> None:
         super().__init__(config, session_dir)
@@ -92,10 +55,9 @@ class BlockDropScene(Scene):
         self.drop_min = (-half + 1.0, -half + 1.0, -config.table_height)
         self.drop_max = (half - 1.0, half - 1.0, 3.0)
 
-    # ------------------------------------------------------------------ commands
+    # ------------------------------------------------------------------ commands (their docs: the spec)
     @command(ResetArgs)
     def reset(self, args: ResetArgs) -> dict[str, Any]:
-        """Remove every block, reseed, optionally drop random blocks; return the state."""
         world.remove_bodies(self.client, self.blocks)
         self.blocks = []
         self.rng = np.random.default_rng(args.seed)
@@ -105,7 +67,6 @@ class BlockDropScene(Scene):
 
     @command(DropArgs)
     def drop(self, args: DropArgs) -> dict[str, Any]:
-        """Add a block at ``pose`` and simulate until every block rests (or ``max_time_s``)."""
         if len(self.blocks) >= self.cfg.max_blocks:
             raise InvalidInput(f"expected at most {self.cfg.max_blocks} blocks (max_blocks), got one more")
         pos = args.pose.position
@@ -137,12 +98,10 @@ class BlockDropScene(Scene):
 
     @command(NoArgs)
     def state(self, args: NoArgs) -> dict[str, Any]:
-        """Block poses and the height field (``[i][j]``: i along x, j along y, metres above the table)."""
         return self._state()
 
     @command(ScreenshotArgs)
     def screenshot(self, args: ScreenshotArgs) -> dict[str, Any]:
-        """Render with TinyRenderer and save a PNG in the session's directory."""
         self.shots += 1
         stem = args.name or f"shot_{self.shots:05d}"
         rgb = render_rgb(self.client, Camera(), args.width, args.height)

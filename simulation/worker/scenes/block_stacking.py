@@ -30,11 +30,10 @@ import logging
 import math
 import time
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any
 
 import numpy as np
 import pybullet as p
-from pydantic import BaseModel, ConfigDict, Field
 
 from services.errors import InvalidInput
 from simulation.planning import plan
@@ -47,69 +46,19 @@ from simulation.sim.render import Camera, render_rgb, save_png
 from simulation.sim.stacks import StackMeasure, measure_stacks
 from simulation.sim.ur10 import quat_from_matrix
 from simulation.worker.scenes.base import NoArgs, Scene, SceneConfig, command
+from simulation.worker.scenes.block_stacking_spec import (  # re-exported: the models live in the spec
+    SPEC,
+    ActArgs,
+    BlockStackingConfig,
+    PoseArgs,
+    ResetArgs,
+    ScreenshotArgs,
+)
 
 log = logging.getLogger(__name__)
 
 #: joint span per unit of action: axes 1-2 +-90 deg, axes 3-6 +-180 deg (the paper)
 ACTION_SPAN = np.array([math.pi / 2] * 2 + [math.pi] * 4)
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Length = Annotated[float, Field(gt=0.01, le=0.5)]
-
-
-class BlockStackingConfig(SceneConfig):
-    planner: Literal["BiTRRT", "RRTConnect"] = Field(default="BiTRRT", description="P2 planner (the paper: BiTRRT)")
-    plan_max_iterations: int = Field(
-        default=1000, ge=1, le=1_000_000,
-        description="planner iterations per action (measured over 3000 random actions: every solvable search "
-                    "took <= 343; an unsolvable one costs the whole budget, 0.6 s at 5000)")
-    plan_timeout_s: float = Field(default=3.0, gt=0.0, le=60.0, description="wall-clock guard per plan")
-    plan_resolution: float = Field(default=0.003, gt=0.0, le=0.1, description="motion-check step, fraction of extent")
-    plan_range: float = Field(default=0.5, ge=0.0, le=10.0, description="longest tree extension, rad (0: OMPL's)")
-    plan_connection_range: float = Field(
-        default=3.0, ge=0.0, le=100.0,
-        description="BiTRRT: trees closer than this (rad) try to join (0: OMPL's ten checking steps)")
-    plan_direct_first: bool = Field(default=True, description="accept a collision-free straight joint-space segment")
-    block_size: tuple[Length, Length, Length] = Field(default=(0.12, 0.12, 0.08), description="x, y, z in metres")
-    block_mass: float = Field(default=0.1, gt=0.0, le=20.0, description="kg (Styrofoam / cardboard)")
-    friction: float = Field(default=0.6, ge=0.0, le=5.0)
-    restitution: float = Field(default=0.1, ge=0.0, le=1.0, description="softened Styrofoam bounces little")
-    field_center: tuple[float, float] = Field(default=(-0.70, 0.0), description="play field centre (x, y), metres")
-    field_size: tuple[float, float] = Field(default=(0.96, 0.96), description="play field extent (x, y), metres")
-    field_cells: tuple[int, int] = (12, 12)
-    table_height: float = Field(default=0.8, gt=0.1, le=3.0, description="floor below the table top at z = 0")
-    max_sim_time_s: float = Field(default=6.0, gt=0.1, le=60.0, description="cap on simulated time per action")
-    analytic_fall: bool = Field(default=False, description="closed-form free fall until near contact (measured: "
-                                "no faster once the arm is static bodies; see bench/stacking_fidelity.py)")
-    sleep_at_rest: bool = Field(default=True, description="put the blocks to sleep once all rest (a third of "
-                                "the physics time; see bench/stacking_fidelity.py)")
-    rest_checks: int = Field(default=3, ge=1, le=100, description="consecutive quiet checks (4 steps apart) "
-                             "that make the world rest")
-    max_blocks: int = Field(default=64, ge=1, le=500)
-    screenshots: bool = Field(default=False, description="save a PNG after every act in the session directory")
-    screenshot_size: tuple[int, int] = Field(default=(256, 256), description="width, height")
-
-
-class ResetArgs(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    seed: int | None = Field(default=None, ge=0, le=2**32 - 1, description="seeds the planner; same seed, same answers")
-
-
-class ActArgs(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    action: list[Finite] = Field(min_length=6, max_length=6, description="6 joint values in [-1, 1]")
-
-
-class PoseArgs(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    action: list[Finite] = Field(min_length=6, max_length=6, description="6 joint values in [-1, 1]")
-
-
-class ScreenshotArgs(BaseModel):
-    model_config = ConfigDict(extra="forbid")
-    width: int = Field(default=256, ge=16, le=1280)
-    height: int = Field(default=256, ge=16, le=960)
-
-
 def quat_angle(q1: np.ndarray, q2: np.ndarray) -> float:
     """Angle (rad) of the shortest arc between unit quaternions ``q1, q2 : (4,)``."""
     d = abs(float(np.dot(q1, q2)))
@@ -146,9 +95,7 @@ def symmetric_angle(q_ref: np.ndarray, q_box: np.ndarray, symmetries: np.ndarray
 
 
 class BlockStackingScene(Scene):
-    name = "block_stacking"
-    description = "Case study A: a UR10 on a table drops 12 x 12 x 8 cm blocks; one act = P1, P2, drop, measure."
-    Config = BlockStackingConfig
+    spec = SPEC  # name, description, Config and the commands' args and docs
 
     def __init__(self, config: SceneConfig, session_dir: Path) -> None:
         super().__init__(config, Path(session_dir))
@@ -206,10 +153,9 @@ class BlockStackingScene(Scene):
         poses = world.body_poses(self.client, self.blocks)
         self.cell.set_dynamic_boxes([self.block_spec.size] * len(self.blocks), poses)
 
-    # ------------------------------------------------------------------ commands
+    # ------------------------------------------------------------------ commands (their docs: the spec)
     @command(ResetArgs)
     def reset(self, args: ResetArgs) -> dict[str, Any]:
-        """Empty table, robot home; ``seed`` fixes the planner's randomness for the episode."""
         self.seed = args.seed if args.seed is not None else int(np.random.default_rng().integers(2**31))
         self.actions = 0
         self._build_world()
@@ -219,7 +165,6 @@ class BlockStackingScene(Scene):
 
     @command(ActArgs)
     def act(self, args: ActArgs) -> dict[str, Any]:
-        """One action: P1 collision check, P2 plan from home, drop, rest, measure (see the module doc)."""
         if len(self.blocks) >= self.cfg.max_blocks:
             raise InvalidInput(f"expected at most {self.cfg.max_blocks} blocks (max_blocks) before a reset, "
                                f"got {len(self.blocks)} and one more action")
@@ -283,14 +228,12 @@ class BlockStackingScene(Scene):
 
     @command(PoseArgs)
     def collision_check(self, args: PoseArgs) -> dict[str, Any]:
-        """P1 only: the collision class of an action pose holding a block (nothing moves)."""
         q = np.clip(np.asarray(args.action), -1, 1) * ACTION_SPAN
         res = self.cell.check(q)
         return {"collision": res.cls, "collision_hits": list(res.hits), "joints": q.tolist()}
 
     @command(PoseArgs)
     def plan(self, args: PoseArgs) -> dict[str, Any]:
-        """P2 only: a path from home to an action pose (nothing moves); the path in joint space."""
         q = np.clip(np.asarray(args.action), -1, 1) * ACTION_SPAN
         res = self.cell.check(q)
         if not res.free:
@@ -301,7 +244,6 @@ class BlockStackingScene(Scene):
 
     @command(NoArgs)
     def state(self, args: NoArgs) -> dict[str, Any]:
-        """Block poses, height field, stack measure, tower height and tip; the cell's geometry."""
         stacks = self._stacks()
         out = self._measure(stacks)
         out["stack_levels"] = [stacks.levels.get(b, 0) for b in self.blocks]
@@ -312,7 +254,6 @@ class BlockStackingScene(Scene):
 
     @command(ScreenshotArgs)
     def screenshot(self, args: ScreenshotArgs) -> dict[str, Any]:
-        """Render the cell (TinyRenderer) into a PNG in the session directory."""
         self.shots += 1
         name = self._screenshot(args.width, args.height, f"shot_{self.shots:05d}")
         return {"file": name, "width": args.width, "height": args.height}
