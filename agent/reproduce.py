@@ -423,7 +423,7 @@ def plot_curves(report: dict[str, Any], path: Path) -> Path:
             ax.plot(xs, np.nanmedian(g, axis=0), lw=2, label="median over seeds")
         if rnd:
             ax.axhline(rnd["stack"], ls="--", color="k", lw=1, label="random policy")
-        ax.set_title(f"{algo.upper()} ({len(curves)} seeds)")
+        ax.set_title(f"{algo.upper()} ({sum(1 for c in curves.values() if c)} seeds with data)")
         ax.set_xlabel("training plays (after the random plays)")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("final stack, eval [blocks]")
