@@ -140,9 +140,9 @@ class BlockStackingScene(Scene):
         # the arm as static bodies: kinematic in this world, and cheap to step (see simulation.sim.arm_bodies)
         self.arm = ArmBodies(c, lateral_friction=self.cfg.friction, restitution=self.cfg.restitution)
         self.blocks: list[int] = []
-        self._last_stacks: tuple[tuple[int, ...], StackMeasure] | None = None
-        #: the last act's or reset's measurements, reused by an act that moved nothing (a collision)
-        self._last_out: tuple[tuple[int, ...], dict[str, Any]] | None = None
+        #: the last measurement (blocks, stacks, reply fields): the next act's "before", and its "after" too when
+        #: it moved nothing (a collision); nothing moves between two commands
+        self._last: tuple[tuple[int, ...], StackMeasure, dict[str, Any]] | None = None
         self._robot_to(s.home, s.grip_open)
         self.cell.clear_dynamic()
 
@@ -159,9 +159,7 @@ class BlockStackingScene(Scene):
         self.seed = args.seed if args.seed is not None else int(np.random.default_rng().integers(2**31))
         self.actions = 0
         self._build_world()
-        out = self._measure(self._stacks())
-        self._last_out = (tuple(self.blocks), out)
-        return out
+        return dict(self._measure_now()[1])
 
     @command(ActArgs)
     def act(self, args: ActArgs) -> dict[str, Any]:
@@ -173,7 +171,7 @@ class BlockStackingScene(Scene):
         a = np.clip(raw, -1.0, 1.0)
         q = a * ACTION_SPAN
         self.actions += 1
-        before = self._stacks_before()
+        before = self._last_measurement()[0]
         info: dict[str, Any] = {
             "action": a.tolist(), "clipped": bool(np.any(a != raw)), "joints": q.tolist(),
             "collision": "none", "collision_hits": [], "reachable": False, "dropped": False,
@@ -200,12 +198,8 @@ class BlockStackingScene(Scene):
             block_pose, physics, stuck = self._drop(q, tcp_pos, tcp_quat)
             info["dropped"], info["stuck"] = True, stuck
         t3 = time.perf_counter()
-        if block_pose is None and self._last_out is not None and self._last_out[0] == tuple(self.blocks):
-            after, out = before, dict(self._last_out[1])  # nothing moved: the last measurement stands
-        else:
-            after = self._stacks()
-            out = self._measure(after)
-        self._last_out = (tuple(self.blocks), out)
+        after, out = self._last_measurement() if block_pose is None else self._measure_now()
+        out = dict(out)
         if block_pose is not None:
             info["tcp_block_distance"] = float(np.linalg.norm(block_pose[:3] - tcp_pos))
             info["tcp_block_angle"] = symmetric_angle(tcp_quat, block_pose[3:], self.symmetries)
@@ -244,8 +238,8 @@ class BlockStackingScene(Scene):
 
     @command(NoArgs)
     def state(self, args: NoArgs) -> dict[str, Any]:
-        stacks = self._stacks()
-        out = self._measure(stacks)
+        stacks, out = self._measure_now()
+        out = dict(out)
         out["stack_levels"] = [stacks.levels.get(b, 0) for b in self.blocks]
         out["blocks"] = world.body_poses(self.client, self.blocks)
         out["home"] = list(self.cell_spec.home)
@@ -319,21 +313,11 @@ class BlockStackingScene(Scene):
         return pose, physics, stuck
 
     # ------------------------------------------------------------------ measurement
-    def _stacks(self) -> StackMeasure:
-        """The stack measure of the world now (blocks on the play field only; see :mod:`simulation.sim.stacks`).
-        Remembered for the next act's "before": nothing moves between two acts."""
-        m = measure_stacks(self.client, self.blocks, self.table, self.field)
-        self._last_stacks = (tuple(self.blocks), m)
-        return m
-
-    def _stacks_before(self) -> StackMeasure:
-        last = self._last_stacks
-        if last is not None and last[0] == tuple(self.blocks):
-            return last[1]
-        return self._stacks()
-
-    def _measure(self, stacks: StackMeasure) -> dict[str, Any]:
-        return {
+    def _measure_now(self) -> tuple[StackMeasure, dict[str, Any]]:
+        """The stack measure (blocks on the play field only; see :mod:`simulation.sim.stacks`) and the reply's
+        measurement fields of the world now; remembered as the last measurement."""
+        stacks = measure_stacks(self.client, self.blocks, self.table, self.field)
+        out = {
             "height_field": height_field(self.client, self.field, ignore=self.arm.ids),
             "stack_blocks": stacks.blocks,
             "stack_blocks_after": stacks.blocks,
@@ -342,6 +326,14 @@ class BlockStackingScene(Scene):
             "tower_tip": stacks.tip.tolist(),
             "block_count": len(self.blocks),
         }
+        self._last = (tuple(self.blocks), stacks, out)
+        return stacks, out
+
+    def _last_measurement(self) -> tuple[StackMeasure, dict[str, Any]]:
+        """The last measurement while the blocks are the same ones, else a new one."""
+        if self._last is not None and self._last[0] == tuple(self.blocks):
+            return self._last[1], self._last[2]
+        return self._measure_now()
 
     def _screenshot(self, width: int, height: int, stem: str) -> str:
         cam = Camera(eye=(-2.6, -1.8, 1.7), target=(-0.5, 0.0, 0.3))
