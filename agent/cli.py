@@ -1,6 +1,6 @@
 """``deepbuilder``: train, evaluate, pre-collect and plot (the console script ``agent.cli:main``).
 
-Examples::
+Examples (case study A, block stacking, is the default; ``--case b`` is case study B, 3D printing)::
 
     deepbuilder precollect --plays 1000 --n-envs 2 --out data/random_1000.npz
     deepbuilder train --algo sac --plays 3000 --buffer data/random_1000.npz --run-dir runs/sac
@@ -8,10 +8,17 @@ Examples::
     deepbuilder eval runs/sac --episodes 20
     deepbuilder plot SAC=runs/sac TD3=runs/td3 --out runs/curves.png
 
-By default every session runs on the instance manager (``deepbuilder/BlockStacking-v0``, ``--manager-url``;
-start it with ``make up``); ``--local`` (``deepbuilder/BlockStackingLocal-v0``) runs the scene in this process.
-``reproduce`` runs in-process by default (a benchmark). Ctrl-C in ``train`` saves a checkpoint and says how to
-resume.
+    deepbuilder precollect --case b --plays 3334 --out data/print_random.npz
+    deepbuilder train --case b --algo sac --plays 5000 --buffer data/print_random.npz --run-dir runs/print-sac
+    deepbuilder eval runs/print-sac --episodes 10 --renders runs/print-sac/renders
+    deepbuilder plot SAC=runs/print-sac --out runs/print-curves.png
+
+By default every session runs on the instance manager (``deepbuilder/BlockStacking-v0``, or
+``deepbuilder/Printing-v0`` with ``--case b``; ``--manager-url``; start it with ``make up``); ``--local``
+(``deepbuilder/BlockStackingLocal-v0`` / ``deepbuilder/PrintingLocal-v0``) runs the scene in this process.
+The training settings (discount, batch, tau, net, schedule) are the paper's for the case (``agent.cases``);
+``eval``, ``plot`` and ``train --resume`` read a run's case from its files. ``reproduce`` runs case A in-process
+by default (a benchmark). Ctrl-C in ``train`` saves a checkpoint and says how to resume.
 """
 
 from __future__ import annotations
@@ -24,13 +31,15 @@ import sys
 from pathlib import Path
 from typing import Any, cast
 
+from agent import cases
 from services.logging import configure_logging
 
 logger = logging.getLogger(__name__)
 
-#: through the instance manager (the default: a thin client over HTTP) and in-process (``--local``)
-MANAGER_ENV = "deepbuilder/BlockStacking-v0"
-LOCAL_ENV = "deepbuilder/BlockStackingLocal-v0"
+#: case A's ids through the instance manager (the default: a thin client over HTTP) and in-process (``--local``);
+#: ``--case b`` picks case B's (``agent.cases.CASE_B``)
+MANAGER_ENV = cases.CASE_A.manager_env
+LOCAL_ENV = cases.CASE_A.local_env
 DEFAULT_ENV = MANAGER_ENV
 
 
@@ -44,21 +53,45 @@ class Formatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-def _env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV) -> None:
+def _env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_option: bool = True) -> None:
     g = p.add_argument_group("environment")
-    g.add_argument("--env", default=default_env,
-                   help=f"env id: {MANAGER_ENV} runs each session on the instance manager, {LOCAL_ENV} in this "
-                   "process (agent.envs.ENV_IDS)")
-    g.add_argument("--local", action="store_true", help=f"in-process, without the services (--env {LOCAL_ENV})")
+    ids = "; ".join(f"case {c.name}: {c.manager_env} / {c.local_env}" for c in cases.CASES.values())
+    g.add_argument("--env", default=None,
+                   help=f"env id, through the instance manager or in this process ({ids}; agent.envs.ENV_IDS) "
+                   f"(default: {default_env}, or the --case's)")
+    if case_option:
+        g.add_argument("--case", dest="case_study", choices=tuple(cases.CASES), default=None,
+                       help="the case study: a (block stacking, 20 drops a play) or b (3D printing, 30 prints a "
+                       "play); picks its env id through the manager, or in this process with --local (default: "
+                       "a, or the --env's)")
+    g.add_argument("--local", action="store_true", help="in-process, without the services (the case's local id, "
+                   f"e.g. --env {LOCAL_ENV})")
     g.add_argument("--manager-url", default="http://127.0.0.1:8000", help="the instance manager (make up starts it)")
     g.add_argument("--token", default=None, help="admin bearer token (default: $DEEPBUILDER_TOKEN; not needed for "
                    "your own sessions)")
-    g.add_argument("--config", default="{}", help="the scene's config as JSON, e.g. '{\"screenshots\": true}'")
+    g.add_argument("--config", default="{}", help="the scene's config as JSON, e.g. '{\"screenshots\": true}' "
+                   "(case b: '{\"seed_on_table\": false}' forbids seeding on the table)")
     g.add_argument("--screenshots", action="store_true", help="save a screenshot after every action (off: the "
                    "images zip stays empty)")
     g.add_argument("--obs-noise", type=float, default=None, help="std of the observation noise (default: the env's, "
                    "0.01)")
     g.add_argument("--scene-target", default=None, help="in-process ids: another scene class, 'module:Class'")
+    p.set_defaults(default_env=default_env)
+
+
+def resolve_env(env: str | None, case: str | None, local: bool, default_env: str = MANAGER_ENV) -> str:
+    """The env id of ``--env`` / ``--case`` / ``--local``: ``--env`` as given (``--local`` turns it into its case's
+    in-process id); else the ``--case``'s (default: ``default_env``'s case) manager id, or its local id with
+    ``--local``. ``--case`` that contradicts ``--env`` exits with both."""
+    if env is not None and case is not None and cases.case_of(env).name != case:
+        raise SystemExit(f"expected --env of case {case} with --case {case}, got --env {env} (case "
+                         f"{cases.case_of(env).name})")
+    if env is not None:
+        return cases.case_of(env).local_env if local else env
+    if case is None:
+        return cases.case_of(default_env).local_env if local else default_env
+    chosen = cases.CASES[case]
+    return chosen.local_env if local else chosen.manager_env
 
 
 def require_manager(url: str) -> None:
@@ -82,15 +115,24 @@ def reachable(kwargs: dict[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
-def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
-    from agent.envs import ENVS, scene_api
+def _env_id(args: argparse.Namespace) -> str:
+    """``args.env`` as ``main`` resolved it (or resolved now, for a namespace straight from the parser)."""
+    if getattr(args, "env_resolved", False):
+        return str(args.env)
+    case = getattr(args, "case_study", None)
+    return resolve_env(args.env, case, args.local, getattr(args, "default_env", MANAGER_ENV))
 
-    spec = {e.id: e for e in ENVS}.get(args.env)
+
+def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    from agent.envs import ENVS
+
+    env_id = _env_id(args)
+    spec = {e.id: e for e in ENVS}.get(env_id)
     config = json.loads(args.config)
     if not isinstance(config, dict):
         raise SystemExit(f"expected --config to be a JSON object, got {args.config!r}")
     if args.screenshots:
-        config[scene_api.SCREENSHOT_CONFIG_KEY] = True
+        config[cases.case_of(env_id).screenshot_config_key] = True
     kwargs: dict[str, Any] = {"config": config}
     if spec is None or spec.needs_manager:
         kwargs["manager_url"] = args.manager_url
@@ -118,6 +160,11 @@ def cmd_train(args: argparse.Namespace) -> int:
                 raise SystemExit(
                     f"expected --{name} {getattr(cfg, name)} (or none) to resume {run_dir}, got --{name} {given}"
                 )
+        for flag, name in (("lr", "learning_rate"), ("gamma", "gamma"), ("batch_size", "batch_size"), ("tau", "tau")):
+            given = getattr(args, flag)
+            if given is not None and given != getattr(cfg, name):
+                raise SystemExit(f"expected --{flag.replace('_', '-')} {getattr(cfg, name)} (or none) to resume "
+                                 f"{run_dir}: a resumed run keeps run.json's settings, got {given}")
         if args.plays is not None:
             cfg.plays = args.plays
         cfg.progress_bar = not args.no_progress
@@ -143,6 +190,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             learning_starts=args.learning_starts,
             checkpoint_every=args.checkpoint_every,
             save_buffer=not args.no_save_buffer,
+            # None: the case's (agent.cases), resolved by TrainConfig and recorded in run.json
             learning_rate=args.lr,
             gamma=args.gamma,
             batch_size=args.batch_size,
@@ -174,7 +222,8 @@ def cmd_precollect(args: argparse.Namespace) -> int:
     venv = make_vec_env(args.env, args.n_envs, reachable(env_kwargs(args)), session=args.session, seed=args.seed)
     try:
         data, figures = collect_random(
-            venv, args.plays, seed=args.seed, plays_csv=out.with_suffix(".plays.csv"), progress=not args.no_progress
+            venv, args.plays, seed=args.seed, plays_csv=out.with_suffix(".plays.csv"), progress=not args.no_progress,
+            case=cases.case_of(args.env),
         )
     finally:
         venv.close()
@@ -193,7 +242,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
         env_id, kwargs = run["env_id"], reachable(run["env_kwargs"])
     else:
         env_id, kwargs = args.env, reachable(env_kwargs(args))
-    result = evaluate(model, env_id, kwargs, episodes=args.episodes, seed=args.seed, deterministic=not args.stochastic)
+    result = evaluate(model, env_id, kwargs, episodes=args.episodes, seed=args.seed, deterministic=not args.stochastic,
+                      renders=args.renders, render_size=(args.render_size[0], args.render_size[1]))
     if args.out:
         Path(args.out).write_text(json.dumps(result, indent=2))
     print(json.dumps(result["summary"]))
@@ -203,6 +253,8 @@ def cmd_eval(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from agent.reproduce import ReproduceConfig, reproduce, write_report
 
+    if cases.case_of(args.env) is not cases.CASE_A:
+        raise SystemExit(f"expected an env of case a for reproduce case-a, got --env {args.env}")
     config = json.loads(args.config)
     if not isinstance(config, dict):
         raise SystemExit(f"expected --config to be a JSON object, got {args.config!r}")
@@ -231,7 +283,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
         if not csv_path.exists():
             raise SystemExit(f"deepbuilder plot: expected a run folder with plays.csv (or a plays.csv) for {label!r}, "
                              f"got {path!r}: {csv_path} does not exist")
-    print(plot_runs(runs, args.out, window=args.window))
+    try:
+        print(plot_runs(runs, args.out, window=args.window))
+    except ValueError as exc:
+        raise SystemExit(f"deepbuilder plot: {exc}") from None
     return 0
 
 
@@ -251,8 +306,8 @@ def build_parser() -> argparse.ArgumentParser:
         help="learner: sb3 (stable-baselines3, PyTorch; the default) or sbx (sbx-rl, JAX: faster updates)",
     )
     t.add_argument("--run-dir", default="runs/sac", help="the run's folder (run.json, plays.csv, logs, checkpoint)")
-    t.add_argument("--plays", type=int, default=None, help="total plays (episodes of 20 drops) of the run, counting "
-                   "those before a resume (default: 3000)")
+    t.add_argument("--plays", type=int, default=None, help="total plays (episodes: 20 drops in case a, 30 prints in "
+                   "case b) of the run, counting those before a resume (default: 3000)")
     t.add_argument("--n-envs", type=int, default=1, help="parallel sessions (one instance each)")
     t.add_argument("--buffer", default=None, help="pre-collected transitions (.npz from precollect) to start from")
     t.add_argument("--buffer-size", type=int, default=None, help="replay buffer capacity (default: every transition "
@@ -264,17 +319,22 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--resume", action="store_true", help="continue the run in --run-dir from its checkpoint")
     t.add_argument("--session", default=None, help="session name on the manager (default: ALGO-RUNDIRNAME)")
     t.add_argument("--seed", type=int, default=0, help="seeds the learner, the envs and the planner")
-    t.add_argument("--lr", type=float, default=3e-4, help="Adam learning rate of every network (the paper)")
-    t.add_argument("--gamma", type=float, default=0.99, help="discount (the paper)")
-    t.add_argument("--batch-size", type=int, default=256, help="minibatch size (the paper)")
-    t.add_argument("--tau", type=float, default=0.005, help="target network update rate (the paper)")
+    def case_default(setting: str) -> str:
+        return f"(default: the case's, the paper's: {cases.default_text(setting)}; a resume keeps run.json's)"
+
+    t.add_argument("--lr", type=float, default=None, help="Adam learning rate of every network "
+                   + case_default("learning_rate"))
+    t.add_argument("--gamma", type=float, default=None, help="discount " + case_default("gamma"))
+    t.add_argument("--batch-size", type=int, default=None, help="minibatch size " + case_default("batch_size"))
+    t.add_argument("--tau", type=float, default=None, help="target network update rate " + case_default("tau"))
     t.add_argument("--device", default="cpu", help="torch device of the sb3 backend")
     t.add_argument("--no-progress", action="store_true", help="no progress bar of plays")
     _env_args(t)
     t.set_defaults(fn=cmd_train)
 
     c = sub.add_parser("precollect", help="random plays into a replay buffer on disk", formatter_class=Formatter)
-    c.add_argument("--plays", type=int, default=1000, help="random plays (the paper: 1000)")
+    c.add_argument("--plays", type=int, default=1000, help="random plays (the paper: 1000 in case a; 100k actions, "
+                   "about 3334 plays of 30, in case b)")
     c.add_argument("--n-envs", type=int, default=2, help="parallel sessions")
     c.add_argument("--out", default="data/random_plays.npz", help="the .npz to write (plays.csv beside it)")
     c.add_argument("--session", default="precollect", help="session name prefix on the manager")
@@ -283,16 +343,22 @@ def build_parser() -> argparse.ArgumentParser:
     _env_args(c)
     c.set_defaults(fn=cmd_precollect)
 
-    e = sub.add_parser("eval", help="stacks over M deterministic episodes", formatter_class=Formatter)
+    e = sub.add_parser("eval", help="M deterministic episodes: stacks (case a) or printed segments (case b)",
+                       formatter_class=Formatter)
     e.add_argument("model", nargs="?", default=None, help="run folder or model.zip")
     e.add_argument("--algo", choices=ALL_ALGOS, default=None, help="for a bare model.zip (a run folder's run.json "
                    "says it)")
     e.add_argument("--backend", choices=BACKENDS, default=None, help="for a bare model.zip (default: sb3)")
-    e.add_argument("--episodes", type=int, default=10, help="episodes of 20 drops")
+    e.add_argument("--episodes", type=int, default=10, help="episodes (20 drops in case a, 30 prints in case b)")
     e.add_argument("--seed", type=int, default=1000, help="the first episode's seed (then +1 per episode)")
     e.add_argument("--random", action="store_true", help="random actions (baseline)")
     e.add_argument("--stochastic", action="store_true", help="sample actions instead of the mean")
     e.add_argument("--out", default=None, help="write per-episode results as JSON")
+    e.add_argument("--renders", default=None, metavar="DIR", help="a screenshot PNG of every episode's final "
+                   "structure in DIR (episode_<k>.png), and in case b its state mesh with the tool paths as GLB "
+                   "(episode_<k>.glb; in-process runs only: the manager's images route serves PNGs)")
+    e.add_argument("--render-size", type=int, nargs=2, default=(640, 480), metavar=("W", "H"),
+                   help="the screenshots' width and height in pixels")
     _env_args(e)
     e.set_defaults(fn=cmd_eval)
 
@@ -323,7 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="runs/reproduce-case-a", help="the plan's folder")
     r.add_argument("--report-only", action="store_true", help="write the report of what is there, run nothing")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
-    _env_args(r, default_env=LOCAL_ENV)
+    _env_args(r, default_env=LOCAL_ENV, case_option=False)
     r.set_defaults(fn=cmd_reproduce)
 
     pl = sub.add_parser("plot", help="learning curves PNG, runs side by side", formatter_class=Formatter)
@@ -337,9 +403,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
-    args.env_given = "--env" in argv or "--local" in argv
-    if getattr(args, "local", False):
-        args.env = LOCAL_ENV
+    if hasattr(args, "env"):  # the subcommands with an environment group
+        args.env_given = args.env is not None or args.local or getattr(args, "case_study", None) is not None
+        args.env = resolve_env(args.env, getattr(args, "case_study", None), args.local, args.default_env)
+        args.env_resolved = True
     configure_logging(args.log_level)
     if args.cmd == "eval" and not args.random and args.model is None:
         raise SystemExit("expected a run folder or model.zip to evaluate (or --random)")

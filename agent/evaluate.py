@@ -1,20 +1,32 @@
-"""Evaluation: stacks over M deterministic episodes of a trained policy (or of random actions).
+"""Evaluation: M deterministic episodes of a trained policy (or of random actions), measured by the case study.
 
-The tower of an episode is its tallest connected stack on the play field (the scene's stack measure, in
-blocks); the height of the highest stacked block top is reported beside it (m, and in 8 cm layers)."""
+Case A: the tower of an episode is its tallest connected stack on the play field (the scene's stack measure, in
+blocks); the height of the highest stacked block top is reported beside it (m, and in 8 cm layers).
+Case B: the segments printed (the structure's segment count at the end), its height and covered area and their
+gains over the start (the initial blocks). The rows and the summary are the case's (:mod:`agent.cases`).
+
+Renders (``renders=DIR``, the paper's Fig. 15): at the end of every episode the scene's ``screenshot`` command
+draws the structure into ``DIR/episode_<k>.png``, and in case B its ``export`` command writes the state mesh with
+the tool paths of the printed segments into ``DIR/episode_<k>.glb``. In-process (``...Local-v0``) both files are
+copied from the session directory; through the instance manager both come through the images route (a zip of the
+session's screenshots and exports).
+"""
 
 from __future__ import annotations
 
 import json
 import logging
+import shutil
+import tempfile
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 import torch
 
-from agent.envs import scene_api
+from agent.cases import Case, case_of
+from agent.errors import InstanceRestarted, InvalidAction, WorkerFault
 
 logger = logging.getLogger(__name__)
 
@@ -49,15 +61,21 @@ def evaluate(
     episodes: int = 10,
     seed: int = 1000,
     deterministic: bool = True,
+    renders: str | Path | None = None,
+    render_size: tuple[int, int] = (640, 480),
 ) -> dict[str, Any]:
     """Run ``episodes`` plays; ``model=None`` draws uniformly random actions (the baseline).
 
-    Returns per-episode rows and a summary; tower heights in m and in blocks (height / 8 cm)."""
+    Returns per-episode rows and a summary, both the case's (case A: tower heights in m and in blocks, height /
+    8 cm; case B: segments, heights in m, covered areas in m^2). ``renders``: a folder for a picture (and in
+    case B a GLB) of every episode's final structure (module doc); the rows name the files."""
     import agent.envs  # noqa: F401  (registration)
 
     torch.set_num_threads(1)
+    case = case_of(env_id)
     env = gym.make(env_id, **(env_kwargs or {}))
     rows: list[dict[str, Any]] = []
+    out_dir = Path(renders) if renders is not None else None
     try:
         env.action_space.seed(seed)
         for ep in range(episodes):
@@ -72,39 +90,61 @@ def evaluate(
                 obs, _, terminated, truncated, info = env.step(action)
                 done = terminated or truncated
             play = info.get("play", {})
-            final_h = float(play.get("final_tower_height", play.get("max_tower_height", 0.0)))
-            rows.append(
-                {
-                    "episode": ep,
-                    "seed": seed + ep,
-                    "return": float(play.get("return", 0.0)),
-                    "final_stack_blocks": int(play.get("final_stack_blocks", 0)),
-                    "max_stack_blocks": int(play.get("max_stack_blocks", 0)),
-                    "final_tower_height_m": final_h,
-                    "max_tower_height_m": float(play.get("max_tower_height", 0.0)),
-                    "final_height_layers": scene_api.tower_blocks(final_h),
-                    "collisions": int(play.get("collisions", 0)),
-                    "growths": int(play.get("growths", 0)),
-                    "abandoned": bool(play.get("abandoned", False)),
-                }
-            )
+            row = {"episode": ep, "seed": seed + ep, **case.eval_row(play)}
+            if out_dir is not None:
+                if play.get("abandoned"):
+                    logger.warning("episode %d was abandoned (a worker fault): no render", ep)
+                else:
+                    row.update(render_episode(env, case, out_dir, f"episode_{ep:03d}", render_size))
+            rows.append(row)
     finally:
         env.close()
-    def mean(key: str) -> float:
-        return float(np.mean([r[key] for r in rows])) if rows else 0.0
-
     summary = {
         "episodes": len(rows),
         "deterministic": deterministic,
         "policy": "random" if model is None else type(model).__name__,
-        "mean_return": mean("return"),
-        "mean_final_stack_blocks": mean("final_stack_blocks"),
-        "median_final_stack_blocks": float(np.median([r["final_stack_blocks"] for r in rows])) if rows else 0.0,
-        "mean_max_stack_blocks": mean("max_stack_blocks"),
-        "max_stack_blocks": int(max((r["max_stack_blocks"] for r in rows), default=0)),
-        "mean_final_tower_height_m": mean("final_tower_height_m"),
-        "mean_max_tower_height_m": mean("max_tower_height_m"),
-        "mean_collisions": mean("collisions"),
+        **case.summary(rows),
     }
     logger.info("eval: %s", summary)
     return {"summary": summary, "episodes": rows}
+
+
+def render_episode(env: gym.Env, case: Case, out_dir: Path, stem: str, size: tuple[int, int]) -> dict[str, Any]:
+    """The structure as it is now: ``out_dir/<stem>.png`` (the scene's screenshot) and, where the case has an
+    export format, ``out_dir/<stem>.<format>`` (the state mesh and the tool paths); returns ``{"render_png":
+    path or None, "render_<format>": path or None}``. A scene that refuses (e.g. an empty play field has nothing
+    to export) or fails leaves that file out, with a warning; the evaluation goes on."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    base = env.unwrapped
+    backend = base.backend  # type: ignore[attr-defined]
+    out: dict[str, Any] = {}
+    asks: list[tuple[str, str, dict[str, Any]]] = [("png", "screenshot", {"width": size[0], "height": size[1]})]
+    if case.export_format is not None:
+        asks.append((case.export_format, "export", {"format": case.export_format}))
+    for ext, command, args in asks:
+        dest = out_dir / f"{stem}.{ext}"
+        try:
+            name = str(backend.call(command, args)["file"])
+            out[f"render_{ext}"] = str(dest) if _fetch(base, name, dest) else None
+        except (InvalidAction, WorkerFault, InstanceRestarted) as exc:
+            logger.warning("%s: the scene's %r gave no %s file (%s)", stem, command, ext, exc)
+            out[f"render_{ext}"] = None
+    return out
+
+
+def _fetch(env: Any, name: str, dest: Path) -> bool:
+    """Copy the session's file ``name`` to ``dest``: from the session directory in-process, from the images zip
+    (screenshots and exports) through the manager. False when the file cannot be had."""
+    session_dir = getattr(env.backend, "session_dir", None)
+    if session_dir is not None and (Path(session_dir) / name).is_file():
+        shutil.copyfile(Path(session_dir) / name, dest)
+        return True
+    with tempfile.TemporaryDirectory(prefix="deepbuilder-renders-") as tmp:
+        zipped = env.save_images(Path(tmp) / "images.zip")
+        if zipped is None:
+            return False
+        with zipfile.ZipFile(zipped) as zf:
+            if name not in zf.namelist():
+                return False
+            dest.write_bytes(zf.read(name))
+    return True

@@ -1,8 +1,8 @@
 """Per-play logs and training callbacks (through stable-baselines3's logger, never print).
 
-A *play* is one episode of 20 drops. Every finished play becomes one row of ``plays.csv`` (append
-mode, so a resumed run continues the same file) and one set of ``play/*`` scalars in the
-trainer's logger (TensorBoard + CSV).
+A *play* is one episode (20 drops in case A, 30 prints in case B). Every finished play becomes one row of
+``plays.csv`` (append mode, so a resumed run continues the same file) with its case's columns
+(:attr:`agent.cases.Case.columns`) and one set of ``play/*`` scalars in the trainer's logger (TensorBoard + CSV).
 """
 
 from __future__ import annotations
@@ -18,22 +18,12 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import KVWriter
 from tqdm import tqdm
 
+from agent.cases import CASE_A, Case
+
 logger = logging.getLogger(__name__)
 
-PLAY_COLUMNS = (
-    "play",
-    "timesteps",
-    "return",
-    "max_tower_height",
-    "final_tower_height",
-    "max_stack_blocks",
-    "final_stack_blocks",
-    "collisions",
-    "growths",
-    "drops",
-    "abandoned",
-    "phase",
-)
+#: case A's columns (kept for callers of the one-case days; a case's own are ``Case.columns``)
+PLAY_COLUMNS = CASE_A.columns
 
 
 class AppendCSVOutputFormat(KVWriter):
@@ -60,7 +50,8 @@ class AppendCSVOutputFormat(KVWriter):
 
 def truncate_plays(path: str | Path, last_play: int) -> int:
     """Drop the rows of ``plays.csv`` after play ``last_play`` (plays that a resume from the checkpoint at
-    ``last_play`` trains again: a run killed between two checkpoints); returns how many were dropped."""
+    ``last_play`` trains again: a run killed between two checkpoints); returns how many were dropped.
+    The file keeps its own header, whichever case's it is."""
     path = Path(path)
     if not path.exists():
         return 0
@@ -81,29 +72,17 @@ def truncate_plays(path: str | Path, last_play: int) -> int:
 
 
 class PlayRecorder:
-    """Writes one row per finished play to ``plays.csv``."""
+    """Writes one row per finished play to ``plays.csv``, with the columns of ``case`` (default: case A)."""
 
-    def __init__(self, path: str | Path, phase: str, start_play: int = 0) -> None:
-        self.out = AppendCSVOutputFormat(path)
+    def __init__(self, path: str | Path, phase: str, start_play: int = 0, case: Case = CASE_A) -> None:
+        self.case = case
+        self.out = AppendCSVOutputFormat(path, columns=case.columns)
         self.phase = phase
         self.plays = start_play
 
     def record(self, play: dict[str, Any], timesteps: int) -> dict[str, Any]:
         self.plays += 1
-        row = {
-            "play": self.plays,
-            "timesteps": timesteps,
-            "return": round(float(play.get("return", 0.0)), 6),
-            "max_tower_height": float(play.get("max_tower_height", 0.0)),
-            "final_tower_height": float(play.get("final_tower_height", play.get("max_tower_height", 0.0))),
-            "max_stack_blocks": int(play.get("max_stack_blocks", 0)),
-            "final_stack_blocks": int(play.get("final_stack_blocks", play.get("max_stack_blocks", 0))),
-            "collisions": int(play.get("collisions", 0)),
-            "growths": int(play.get("growths", 0)),
-            "drops": int(play.get("drops", 0)),
-            "abandoned": int(bool(play.get("abandoned", False))),
-            "phase": self.phase,
-        }
+        row = self.case.row(play, self.plays, timesteps, self.phase)
         self.out.write(row, {})
         return row
 
@@ -123,12 +102,14 @@ class PlayCallback(BaseCallback):
         phase: str = "train",
         stop_at_play: int | None = None,
         progress: bool = False,
+        case: Case = CASE_A,
     ) -> None:
         super().__init__()
+        self.case = case
         #: SB3 collects whole ``train_freq`` rounds; stopping here keeps a run's budget of plays exact
         self.stop_at_play = stop_at_play
         self.run_dir = run_dir
-        self.recorder = PlayRecorder(run_dir / "plays.csv", phase=phase, start_play=start_play)
+        self.recorder = PlayRecorder(run_dir / "plays.csv", phase=phase, start_play=start_play, case=case)
         self.checkpoint_every = checkpoint_every
         self.save_buffer = save_buffer
         self._last_ckpt_play = start_play
@@ -162,8 +143,8 @@ class PlayCallback(BaseCallback):
                 continue
             row = self.recorder.record(play, self.num_timesteps)
             self.bar.update(1)
-            self.bar.set_postfix(stack=row["max_stack_blocks"], ret=f"{row['return']:.2f}", refresh=False)
-            for key in ("return", "max_stack_blocks", "max_tower_height", "collisions", "growths", "abandoned"):
+            self.bar.set_postfix(self.case.postfix(row), refresh=False)
+            for key in self.case.logger_keys:
                 self.logger.record_mean(f"play/{key}", row[key])
             self.logger.record("play/count", row["play"])
         if self.checkpoint_every > 0 and self.plays - self._last_ckpt_play >= self.checkpoint_every:

@@ -1,7 +1,10 @@
-"""Learning curves as a PNG: return, tallest stack and collisions per play, runs side by side.
+"""Learning curves as a PNG, runs side by side: the case study's measures per play (:mod:`agent.cases`).
 
-Like the paper's Fig. 4 (TD3) and Fig. 5 (SAC): one column per run (e.g. SAC | TD3), one row per
-measure, the raw per-play values faint and a rolling mean on top; random pre-collection plays shaded.
+Case A: return, tallest stack and collisions per play, like the paper's Fig. 4 (TD3) and Fig. 5 (SAC).
+Case B: return, segments printed and collisions per play (the paper's Fig. 14 shows the return).
+One column per run (e.g. SAC | TD3), one row per measure, the raw per-play values faint and a rolling mean on
+top; random pre-collection plays shaded. The case comes from each ``plays.csv``'s header; runs of both cases
+do not share one figure.
 """
 
 from __future__ import annotations
@@ -16,32 +19,37 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from agent.envs import scene_api
+from agent.cases import CASE_A, Case, case_of_columns
 
-MEASURES = (
-    ("return", "return per play"),
-    ("max_stack_blocks", "tallest stack per play [blocks]"),
-    ("collisions", "collisions per play"),
-)
+#: case A's curves (kept for callers of the one-case days; a case's own are ``Case.plot_measures``)
+MEASURES = CASE_A.plot_measures
+
+
+def _csv(path: str | Path) -> Path:
+    path = Path(path)
+    return path / "plays.csv" if path.is_dir() else path
+
+
+def case_of_plays(path: str | Path) -> Case:
+    """The case of a run folder or ``plays.csv``, from the file's header."""
+    with _csv(path).open(newline="") as fh:
+        return case_of_columns(next(csv.reader(fh), []))
 
 
 def read_plays(path: str | Path) -> dict[str, np.ndarray]:
-    """``plays.csv`` (of a run folder or the file itself) as columns."""
-    path = Path(path)
-    if path.is_dir():
-        path = path / "plays.csv"
+    """``plays.csv`` (of a run folder or the file itself, either case's) as columns: ``play``, ``random`` and
+    the case's curve columns (case A: return, max_tower_height, collisions, max_stack_blocks; case B: return,
+    final_segments, max_height, collisions)."""
+    path = _csv(path)
     with path.open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
+        reader = csv.DictReader(fh)
+        case = case_of_columns(reader.fieldnames or [])
+        rows = list(reader)
     if not rows:
         raise ValueError(f"expected at least one play in {path}, found none")
-    cols: dict[str, np.ndarray] = {}
-    for key in ("play", "return", "max_tower_height", "collisions"):
-        cols[key] = np.array([float(r[key]) for r in rows])
+    cols: dict[str, np.ndarray] = {"play": np.array([float(r["play"]) for r in rows])}
+    cols.update(case.plot_columns(rows))
     cols["random"] = np.array([r.get("phase") == "random" for r in rows])
-    if rows[0].get("max_stack_blocks") not in (None, ""):
-        cols["max_stack_blocks"] = np.array([float(r["max_stack_blocks"]) for r in rows])
-    else:  # a run logged before the stack measure: its height in 8 cm layers
-        cols["max_stack_blocks"] = np.array([scene_api.tower_blocks(h) for h in cols["max_tower_height"]], float)
     return cols
 
 
@@ -59,13 +67,20 @@ def plot_runs(runs: Mapping[str, str | Path], out: str | Path, window: int = 50)
     """One column per ``label -> run folder or plays.csv``; writes ``out`` (PNG) and returns its path."""
     if not runs:
         raise ValueError("expected at least one run to plot, got none")
+    kinds = {label: case_of_plays(p) for label, p in runs.items()}
+    case = next(iter(kinds.values()))
+    if any(k is not case for k in kinds.values()):
+        named = ", ".join(f"{label}: case {k.name}" for label, k in kinds.items())
+        raise ValueError(f"expected runs of one case study in one figure, got {named}")
+    measures = case.plot_measures
     data = {label: read_plays(p) for label, p in runs.items()}
     fig, axes = plt.subplots(
-        len(MEASURES), len(data), figsize=(5 * len(data), 7.5), sharex="col", sharey="row", squeeze=False
+        len(measures), len(data), figsize=(5 * len(data), 2.5 * len(measures)), sharex="col", sharey="row",
+        squeeze=False,
     )
     for col, (label, cols) in enumerate(data.items()):
         x = np.arange(1, len(cols["play"]) + 1)
-        for row, (key, title) in enumerate(MEASURES):
+        for row, (key, title) in enumerate(measures):
             ax = axes[row][col]
             y = cols[key]
             ax.plot(x, y, color="0.75", linewidth=0.6)

@@ -18,6 +18,7 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.vec_env import VecEnv
 from tqdm import tqdm
 
+from agent.cases import CASE_A, Case
 from agent.logs import PlayRecorder
 
 logger = logging.getLogger(__name__)
@@ -25,9 +26,9 @@ logger = logging.getLogger(__name__)
 
 @dataclass
 class Transitions:
-    obs: np.ndarray  # (n, 144) float32
-    next_obs: np.ndarray  # (n, 144) float32
-    actions: np.ndarray  # (n, 6) float32
+    obs: np.ndarray  # (n, obs size) float32: 144 in case A, the encoder's size in case B
+    next_obs: np.ndarray  # (n, obs size) float32
+    actions: np.ndarray  # (n, action size) float32: 6 in case A, 7 in case B
     rewards: np.ndarray  # (n,) float32
     terminated: np.ndarray  # (n,) bool
 
@@ -56,23 +57,31 @@ class Transitions:
 
 
 def collect_random(
-    venv: VecEnv, plays: int, seed: int = 0, plays_csv: Path | None = None, progress: bool = True
+    venv: VecEnv,
+    plays: int,
+    seed: int = 0,
+    plays_csv: Path | None = None,
+    progress: bool = True,
+    case: Case = CASE_A,
 ) -> tuple[Transitions, dict[str, Any]]:
-    """Run ``plays`` episodes of uniformly random actions over ``venv``; return the transitions and figures."""
+    """Run ``plays`` episodes of uniformly random actions over ``venv`` (of ``case``'s env); return the
+    transitions and figures (the case's sums and maxima over the plays, speeds)."""
     import time
 
     rng = np.random.default_rng(seed)
     n = venv.num_envs
+    action_shape = tuple(venv.action_space.shape or ())
     venv.seed(seed)
     obs = np.asarray(venv.reset())
     buf: dict[str, list[Any]] = {k: [] for k in ("obs", "next_obs", "actions", "rewards", "terminated")}
-    recorder = PlayRecorder(plays_csv, phase="random") if plays_csv is not None else None
+    recorder = PlayRecorder(plays_csv, phase="random", case=case) if plays_csv is not None else None
     done_plays, steps, t0 = 0, 0, time.perf_counter()
-    stats: dict[str, Any] = {"growths": 0, "collisions": 0, "abandoned": 0, "max_tower_height": 0.0}
+    stats: dict[str, Any] = {key: 0 for key in case.precollect_sums}
+    stats.update({key: 0.0 for key in case.precollect_maxes})
     seconds: dict[str, float] = {}
     bar = tqdm(total=plays, desc="random plays", unit="play", disable=not progress)
     while done_plays < plays:
-        actions = rng.uniform(-1.0, 1.0, size=(n, 6)).astype(np.float32)
+        actions = rng.uniform(-1.0, 1.0, size=(n, *action_shape)).astype(np.float32)
         next_obs_raw, rewards, dones, infos = venv.step(actions)
         next_obs = np.asarray(next_obs_raw)
         steps += n
@@ -90,10 +99,10 @@ def collect_random(
             if play is not None and done_plays < plays:
                 done_plays += 1
                 bar.update(1)
-                stats["growths"] += int(play.get("growths", 0))
-                stats["collisions"] += int(play.get("collisions", 0))
-                stats["abandoned"] += int(bool(play.get("abandoned")))
-                stats["max_tower_height"] = max(stats["max_tower_height"], float(play.get("max_tower_height", 0)))
+                for key in case.precollect_sums:
+                    stats[key] += int(play.get(key, 0))
+                for key in case.precollect_maxes:
+                    stats[key] = max(stats[key], float(play.get(key, 0)))
                 for key, value in play.get("seconds", {}).items():
                     seconds[key] = seconds.get(key, 0.0) + float(value)
                 if recorder is not None:

@@ -5,21 +5,33 @@ PyTorch; the default) or ``sbx`` (sbx-rl, JAX with jit-compiled updates: the sam
 per gradient step on a CPU, ``bench/learner_speed.py``). sbx also offers TQC and CrossQ (``--algo tqc|crossq``).
 Every backend and algorithm gets the same settings below; the run folder is the same for all of them.
 
-Both: Adam, learning rate 3e-4 for every network, [256, 256] ReLU, discount 0.99, batch 256.
-SAC: 1 gradient step per action, an update every 200 actions, tau 0.005 (automatic entropy tuning).
-TD3: 0.625 gradient steps per action, i.e. 500 gradient steps every 800 actions; tau 0.005, policy delay 2,
-target noise 0.2/0.5 (SB3's and sbx's TD3 defaults, passed explicitly) and Gaussian exploration noise 0.1.
+The settings are the case study's (:mod:`agent.cases`, chosen from the env id): every one a ``TrainConfig``
+leaves ``None`` is filled in from the case when the config is made, so ``run.json`` records the values the run
+used and a resumed run keeps them.
+
+Case A (block stacking), every algorithm: Adam, learning rate 3e-4 for every network, [256, 256] ReLU,
+discount 0.99, batch 256, tau 0.005, 20 drops a play.
+SAC: 1 gradient step per action, an update every 200 actions (automatic entropy tuning).
+TD3: 0.625 gradient steps per action, i.e. 500 gradient steps every 800 actions.
+
+Case B (3D printing): Adam 3e-4, [432, 360] ReLU, 30 prints a play, 1 gradient step per action and an update
+every 600 actions for both. TD3: discount 0.99, batch 256, tau 0.005 (the paper gives no tau for case B).
+SAC with permission to seed (the scene config's ``seed_on_table``, true by default): discount 0.9, batch 128,
+tau 0.05; without: 0.99, 256, 0.005.
+
+Both cases, TD3: policy delay 2, target noise 0.2/0.5 (SB3's and sbx's TD3 defaults, passed explicitly) and
+Gaussian exploration noise 0.1.
 TQC (sbx): SAC's schedule and settings, 2 critics of 25 quantiles, the top 2 per critic dropped (TQC's paper).
 CrossQ (sbx): SAC's schedule, learning rate, net and entropy tuning; no target networks (so no tau), batch
 normalisation in actor and critic, Adam beta1 0.5 and an actor update every 3 critic updates (sbx's CrossQ
-defaults). sbx's CrossQ would widen the critic to [1024, 1024]; here it keeps [256, 256] like the others.
+defaults). sbx's CrossQ would widen the critic to [1024, 1024]; here it keeps the case's net like the others.
 
 "Actions between updates" counts actions over all sessions: with ``n_envs`` sessions SB3 steps them
-together, so ``train_freq`` is ``200 // n_envs`` (SAC) / ``800 // n_envs`` (TD3) vector steps.
+together, so ``train_freq`` is e.g. ``200 // n_envs`` (SAC) / ``800 // n_envs`` (TD3) vector steps in case A.
 
-A run lives in one folder: ``run.json`` (its settings, the backend included), ``plays.csv`` (one row per play),
-``logs/segment_<k>/`` (SB3 CSV + TensorBoard, one segment per start or resume), ``checkpoint/``
-(``model.zip``, ``replay_buffer.pkl``, ``state.json``; written every K plays and at the end).
+A run lives in one folder: ``run.json`` (its settings, the backend included), ``plays.csv`` (one row per play,
+the case's columns), ``logs/segment_<k>/`` (SB3 CSV + TensorBoard, one segment per start or resume),
+``checkpoint/`` (``model.zip``, ``replay_buffer.pkl``, ``state.json``; written every K plays and at the end).
 """
 
 from __future__ import annotations
@@ -39,7 +51,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.noise import NormalActionNoise
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-from agent import learners
+from agent import cases, learners
 from agent.logs import PlayCallback, truncate_plays
 from agent.precollect import Transitions, fill_replay_buffer
 from agent.vec import make_vec_env
@@ -57,12 +69,15 @@ class TrainConfig:
     #: ``sb3`` (stable-baselines3, PyTorch) or ``sbx`` (sbx-rl, JAX); a run.json without it is an sb3 run
     backend: learners.Backend = "sb3"
     run_dir: str = "runs/sac"
+    #: the env id; its case study (:func:`agent.cases.case_of`) gives the settings left ``None`` below
     env_id: str = "deepbuilder/BlockStackingLocal-v0"
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     n_envs: int = 1
-    #: total plays (episodes of ``max_drops`` actions) of this run, counting plays before a resume
+    #: total plays (episodes of ``drops_per_play`` actions) of this run, counting plays before a resume
     plays: int = 3000
-    drops_per_play: int = 20
+    #: actions per play (the case's: 20 drops in A, 30 prints in B; or the env kwarg max_drops / max_actions);
+    #: sizes the replay buffer and the last round of ``learn``
+    drops_per_play: int | None = None
     seed: int = 0
     session: str = "train"
     #: a pre-collected buffer (.npz from ``deepbuilder precollect``) loaded before the first update
@@ -71,16 +86,16 @@ class TrainConfig:
     learning_starts: int | None = None
     checkpoint_every: int = 50
     save_buffer: bool = True
-    # the paper's appendix, case study A
-    learning_rate: float = 3e-4
-    net_arch: list[int] = field(default_factory=lambda: [256, 256])
-    gamma: float = 0.99
-    batch_size: int = 256
-    tau: float = 0.005
-    sac_actions_per_update: int = 200
-    sac_gradient_steps_per_action: float = 1.0
-    td3_actions_per_update: int = 800
-    td3_gradient_steps_per_update: int = 500
+    # the paper's appendix, per case study (agent.cases): None = the case's value, filled in by __post_init__
+    learning_rate: float | None = None
+    net_arch: list[int] | None = None
+    gamma: float | None = None
+    batch_size: int | None = None
+    tau: float | None = None
+    sac_actions_per_update: int | None = None
+    sac_gradient_steps_per_action: float | None = None
+    td3_actions_per_update: int | None = None
+    td3_gradient_steps_per_update: int | None = None
     td3_action_noise: float = 0.1
     td3_policy_delay: int = 2
     td3_target_policy_noise: float = 0.2
@@ -94,40 +109,59 @@ class TrainConfig:
     progress_bar: bool = True
     log_interval: int = 4
 
+    def __post_init__(self) -> None:
+        defaults = self.case.defaults(self.algo, self.env_kwargs)
+        for name in cases.SETTINGS:
+            if getattr(self, name) is None:
+                setattr(self, name, defaults[name])
+
+    @property
+    def case(self) -> cases.Case:
+        return cases.case_of(self.env_id)
+
+    def setting(self, name: str) -> Any:
+        """A case setting, never ``None`` after ``__post_init__``."""
+        value = getattr(self, name)
+        if value is None:
+            raise ValueError(f"expected {name} to be set (TrainConfig fills it in from the case), got None")
+        return value
+
     def save(self, path: Path) -> None:
         path.write_text(json.dumps(asdict(self), indent=2))
 
     @classmethod
     def load(cls, path: Path) -> TrainConfig:
+        """A run.json; settings it lacks (a run of an older version) are the case's."""
         return cls(**json.loads(path.read_text()))
 
 
 def _schedule(cfg: TrainConfig) -> tuple[int, int]:
     """(train_freq in vector steps, gradient steps per update) from the per-action figures."""
     if cfg.algo != "td3":  # SAC, and TQC and CrossQ on SAC's schedule
-        freq = max(1, cfg.sac_actions_per_update // cfg.n_envs)
-        grad = max(1, round(freq * cfg.n_envs * cfg.sac_gradient_steps_per_action))
+        freq = max(1, int(cfg.setting("sac_actions_per_update")) // cfg.n_envs)
+        grad = max(1, round(freq * cfg.n_envs * float(cfg.setting("sac_gradient_steps_per_action"))))
     else:
-        freq = max(1, cfg.td3_actions_per_update // cfg.n_envs)
-        grad = cfg.td3_gradient_steps_per_update
+        freq = max(1, int(cfg.setting("td3_actions_per_update")) // cfg.n_envs)
+        grad = int(cfg.setting("td3_gradient_steps_per_update"))
     return freq, grad
 
 
 def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPolicyAlgorithm:
     learners.check(cfg.backend, cfg.algo)
     freq, grad = _schedule(cfg)
-    size = cfg.buffer_size or min(1_000_000, max(10_000, pre_transitions + cfg.plays * cfg.drops_per_play + 1000))
+    per_play = int(cfg.setting("drops_per_play"))
+    size = cfg.buffer_size or min(1_000_000, max(10_000, pre_transitions + cfg.plays * per_play + 1000))
     starts = cfg.learning_starts if cfg.learning_starts is not None else (0 if pre_transitions else 100)
     common: dict[str, Any] = {
-        "learning_rate": cfg.learning_rate,
+        "learning_rate": float(cfg.setting("learning_rate")),
         "buffer_size": size,
         "learning_starts": starts,
-        "batch_size": cfg.batch_size,
-        "tau": cfg.tau,
-        "gamma": cfg.gamma,
+        "batch_size": int(cfg.setting("batch_size")),
+        "tau": float(cfg.setting("tau")),
+        "gamma": float(cfg.setting("gamma")),
         "train_freq": (freq, "step"),
         "gradient_steps": grad,
-        "policy_kwargs": {"net_arch": list(cfg.net_arch), "activation_fn": learners.relu(cfg.backend)},
+        "policy_kwargs": {"net_arch": list(cfg.setting("net_arch")), "activation_fn": learners.relu(cfg.backend)},
         "seed": cfg.seed,
         "device": cfg.device,
         "verbose": 0,
@@ -136,7 +170,8 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
     if cfg.algo == "sac":
         return cls("MlpPolicy", venv, ent_coef="auto", **common)
     if cfg.algo == "td3":
-        noise = NormalActionNoise(np.zeros(6), cfg.td3_action_noise * np.ones(6))
+        n = int(np.prod(venv.action_space.shape))  # 6 joints in case A, 7 values in case B
+        noise = NormalActionNoise(np.zeros(n), cfg.td3_action_noise * np.ones(n))
         return cls(
             "MlpPolicy",
             venv,
@@ -203,6 +238,7 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
         model.set_logger(configure(str(_next_segment(run_dir)), ["csv", "tensorboard"]))
         callback = PlayCallback(
             run_dir,
+            case=cfg.case,
             start_play=start_play,
             checkpoint_every=cfg.checkpoint_every,
             save_buffer=cfg.save_buffer,
@@ -216,7 +252,7 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
             # shorter than ``drops_per_play``, so learn again for what is left until the budget is reached
             while callback.plays < cfg.plays:
                 remaining = cfg.plays - callback.plays
-                steps = math.ceil(remaining / cfg.n_envs) * cfg.n_envs * cfg.drops_per_play
+                steps = math.ceil(remaining / cfg.n_envs) * cfg.n_envs * int(cfg.setting("drops_per_play"))
                 before = model.num_timesteps
                 model.learn(
                     total_timesteps=steps,

@@ -18,8 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from simulation.planning import plan
+from simulation.planning.home import bisection_order as _bisection_order
 from simulation.sim.cell import Cell
-from simulation.worker.scenes.block_stacking import ACTION_SPAN, _bisection_order
+from simulation.worker.scenes.block_stacking import ACTION_SPAN
 
 RESOLUTION = 0.003
 

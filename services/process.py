@@ -42,6 +42,12 @@ def set_parent_death_signal(sig: int = signal.SIGKILL) -> bool:
         return False
 
 
+#: one BLAS / OpenMP thread per worker unless the environment says otherwise: workers run side by side, one per
+#: session, and OpenBLAS's default threads made the CP encoder of the printing scene 4-8 times slower under load
+#: (bench/printing_encoders.py)
+WORKER_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
 @dataclass
 class Spawned:
     """A started worker: its process and the parent's end of the socket pair."""
@@ -57,8 +63,8 @@ def spawn_worker(run_dir: Path, instance_id: str, *, module: str = "simulation.w
     (or nowhere). Writes ``<run_dir>/<pid>.pid`` holding the tag."""
     parent, child = socket.socketpair(socket.AF_UNIX, socket.SOCK_STREAM)
     tag = f"{run_dir}|{instance_id}"
-    child_env = {**os.environ, **(env or {}), TAG_ENV: tag, FD_ENV: str(child.fileno()), PARENT_ENV: str(os.getpid()),
-                 "PYTHONUNBUFFERED": "1"}
+    child_env = {**WORKER_THREADS, **os.environ, **(env or {}), TAG_ENV: tag, FD_ENV: str(child.fileno()),
+                 PARENT_ENV: str(os.getpid()), "PYTHONUNBUFFERED": "1"}
     out: Any = subprocess.DEVNULL
     log_file = None
     if log_path is not None:

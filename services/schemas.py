@@ -7,6 +7,7 @@ a pose is ``{"position": [x, y, z], "quaternion": [x, y, z, w]}`` (scalar last, 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Annotated
 
 import numpy as np
@@ -58,3 +59,15 @@ class Mesh(BaseModel):
     @classmethod
     def from_arrays(cls, vertices: np.ndarray, faces: np.ndarray) -> Mesh:
         return cls.model_construct(vertices=np.asarray(vertices).tolist(), faces=np.asarray(faces).tolist())
+
+
+#: the files of a session directory that the images route zips (``GET /instances/{id}/images``) and the in-process
+#: backend copies: screenshots and the printing scene's exports (GLB, Rhino .3dm, STL, OBJ, PLY)
+SESSION_FILE_PATTERNS = ("*.png", "*.glb", "*.3dm", "*.stl", "*.obj", "*.ply")
+
+
+def session_files(folder: Path) -> list[Path]:
+    """The session files in ``folder`` (see :data:`SESSION_FILE_PATTERNS`), sorted by name; none if it is absent."""
+    if not folder.is_dir():
+        return []
+    return sorted({f for pattern in SESSION_FILE_PATTERNS for f in folder.glob(pattern)}, key=lambda f: f.name)

@@ -3,6 +3,8 @@
 * ``deepbuilder/BlockStacking-v0``: the ``block_stacking`` scene through the instance manager over HTTP
   (kwargs ``manager_url`` = ``http://127.0.0.1:8000``, ``session``, ``token``, ``config`` = the scene's config).
 * ``deepbuilder/BlockStackingLocal-v0``: the same scene code in this process, without HTTP.
+* ``deepbuilder/Printing-v0`` / ``deepbuilder/PrintingLocal-v0``: the ``printing`` scene (case study B), the same
+  two ways (:mod:`agent.envs.printing`).
 
 Tests run ``check_env`` and a seeded replay over :data:`ENV_IDS`.
 """
@@ -32,12 +34,19 @@ ENVS: tuple[EnvSpec, ...] = (
         needs_manager=True,
     ),
     EnvSpec("deepbuilder/BlockStackingLocal-v0", "agent.envs.block_stacking:BlockStackingEnv", {"backend": "local"}),
+    EnvSpec(
+        "deepbuilder/Printing-v0",
+        "agent.envs.printing:PrintingEnv",
+        {"backend": "http", "manager_url": "http://127.0.0.1:8000"},
+        needs_manager=True,
+    ),
+    EnvSpec("deepbuilder/PrintingLocal-v0", "agent.envs.printing:PrintingEnv", {"backend": "local"}),
 )
 ENV_IDS: tuple[str, ...] = tuple(e.id for e in ENVS)
 
 
 def register_all() -> None:
-    """Register every id (idempotent). The env truncates itself after 20 drops: no TimeLimit wrapper."""
+    """Register every id (idempotent). The envs truncate themselves (20 drops, 30 prints): no TimeLimit wrapper."""
     for spec in ENVS:
         if spec.id not in gym.registry:
             gym.register(id=spec.id, entry_point=spec.entry_point, kwargs=dict(spec.kwargs))

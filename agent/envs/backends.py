@@ -23,6 +23,7 @@ from pydantic import ValidationError
 from agent.envs import scene_api
 from agent.errors import InstanceRestarted, InvalidAction, NoCapacity, WorkerFault
 from services.errors import InvalidInput
+from services.schemas import session_files
 from simulation.worker.scenes import load_scene_class
 from simulation.worker.scenes.base import Scene
 
@@ -154,7 +155,7 @@ class HttpBackend:
         raise WorkerFault(f"expected 200 from {command!r}, got {resp.status_code}: {detail}")
 
     def images(self, dest: Path) -> Path | None:
-        """Save the zip of this session's screenshots to ``dest``; ``None`` when there is no instance."""
+        """Save the zip of this session's screenshots and exports to ``dest``; ``None`` when there is no instance."""
         if self.instance_id is None:
             return None
         resp = self._client.get(f"/instances/{self.instance_id}/images")
@@ -252,10 +253,10 @@ class LocalBackend:
         return result
 
     def images(self, dest: Path) -> Path | None:
-        """Zip this session's screenshots (the PNGs, as the manager's images route does) to ``dest``."""
+        """Zip this session's screenshots and exports (as the manager's images route does) to ``dest``."""
         import zipfile
 
-        files = sorted(self.session_dir.glob("*.png"))
+        files = session_files(self.session_dir)
         if not files:
             return None
         dest.parent.mkdir(parents=True, exist_ok=True)

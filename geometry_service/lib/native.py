@@ -2,24 +2,20 @@
 
 numpy alone needed 150-700 ms for a 64^3 SDF of a 30-segment state (2,400 triangles) and still erred by 5 mm
 far from the surface (bench/geometry_sdf.py); the loops below take about 45 ms and are exact to 0.1 mm.
-The shared object goes to ``$DEEPBUILDER_CACHE`` (default ``~/.cache/deepbuilder``), named by the hash of the
-source, the flags and the CPU model, so a change rebuilds. No compiler: :func:`load` returns None and
+Built and cached by the kit's :func:`services.native.build_and_load` (``$DEEPBUILDER_CACHE``, named by the hash of
+the source, the flags and the CPU model, so a change rebuilds). No compiler: :func:`load` returns None and
 :mod:`sdf` takes its numpy path.
 """
 
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import logging
-import os
-import platform
-import shutil
-import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from services.native import build_and_load
 
 logger = logging.getLogger(__name__)
 
@@ -36,45 +32,16 @@ _U8 = np.ctypeslib.ndpointer(dtype=np.uint8, flags="C_CONTIGUOUS")
 _FLAGS = ("-O3", "-march=native", "-fPIC", "-shared")
 
 
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line
-    except OSError:
-        pass
-    return platform.machine()
-
-
-def _cache_dir() -> Path:
-    return Path(os.environ.get("DEEPBUILDER_CACHE", Path.home() / ".cache" / "deepbuilder"))
-
-
 def load() -> ctypes.CDLL | None:
     """The compiled kernel, building it when needed; None when no C compiler is available."""
     global _lib, _tried
     if _lib is not None or _tried:
         return _lib
     _tried = True
-    source = _SOURCE.read_bytes()
-    # -march=native: the name carries the CPU model too, so a cache moved to another CPU rebuilds
-    key = hashlib.sha256(source + " ".join(_FLAGS).encode() + _cpu_model().encode()).hexdigest()[:16]
-    target = _cache_dir() / f"sdf_kernel_{key}.so"
-    if not target.exists():
-        compiler = shutil.which(os.environ.get("CC", "cc")) or shutil.which("gcc")
-        if compiler is None:
-            logger.warning("no C compiler: the SDF uses its slower numpy path")
-            return None
-        target.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-            out = Path(tmp) / target.name
-            cmd = [compiler, *_FLAGS, "-o", str(out), str(_SOURCE), "-lm"]
-            done = subprocess.run(cmd, capture_output=True, text=True, check=False)
-            if done.returncode != 0:
-                logger.warning("building the SDF kernel failed (%s): numpy path", done.stderr.strip()[:500])
-                return None
-            os.replace(out, target)  # atomic: concurrent builders cannot see a half-written file
-    lib = ctypes.CDLL(str(target))
+    lib = build_and_load(_SOURCE, _FLAGS)
+    if lib is None:
+        logger.warning("no SDF kernel: the SDF uses its slower numpy path")
+        return None
     lib.sdf_band.argtypes = [_D, ctypes.c_long, _D, _D, _L, ctypes.c_double, _D, _L]
     lib.sdf_band.restype = None
     lib.sdf_sweep.argtypes = [_D, _D, _D, _D, _L, ctypes.c_int, ctypes.c_int, ctypes.c_double, _D, _L]

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from simulation.sim.ur10 import ARM_JOINTS, TCP_OFFSET, Joints, UR10Spec, dh_fk, load
+from simulation.sim.ur10 import ARM_JOINTS, TCP_OFFSET, Joints, UR10Spec, dh_fk, load, tcp_offset_of
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +52,8 @@ class CellSpec:
     source_size: tuple[float, float, float] = (0.3, 0.3, 0.0)
     #: clearance between the held payload's bottom and the source's top at home
     source_clearance: float = 0.12
+    #: whether the cell has the block source at all (case A has; the printing cell of case B has none)
+    block_source: bool = True
     #: the home pose: the TCP points down, to the robot's left, over the block source
     home: tuple[float, ...] = (math.pi / 2, -math.pi / 2, math.pi / 2, -math.pi / 2, -math.pi / 2, 0.0)
     #: the joint box the planner searches
@@ -93,14 +95,18 @@ class CollisionResult:
 
 
 class Cell:
-    """A collision world of the cell. ``payload`` is the full size of a box held at the TCP, or None."""
+    """A collision world of the cell. ``payload`` is the full size of a box held at the TCP, or None; ``tool`` the
+    gripper (case A) or the print head's ``nozzle`` (case B, whose TCP is the nozzle tip)."""
 
-    def __init__(self, spec: CellSpec = CellSpec(), *, payload: tuple[float, float, float] | None = None) -> None:
+    def __init__(self, spec: CellSpec = CellSpec(), *, payload: tuple[float, float, float] | None = None,
+                 tool: str = "gripper") -> None:
         self.spec = spec
         self.payload = payload
+        self.tool = tool
+        self.tcp_offset = tcp_offset_of(tool)
         self.client = p.connect(p.DIRECT)
         c = self.client
-        self.robot = load(c, UR10Spec(payload=payload, massless=True), self_collision=True)
+        self.robot = load(c, UR10Spec(payload=payload, massless=True, tool=tool), self_collision=True)
         self.links: dict[str, int] = {"base_link": -1}
         self.joints: dict[str, int] = {}
         for j in range(p.getNumJoints(self.robot, physicsClientId=c)):
@@ -117,7 +123,8 @@ class Cell:
         self._dynamic: list[int] = []
         self._dynamic_keys: list[tuple[float, float, float] | None] = []
         self._dynamic_shapes: dict[tuple[float, float, float], int] = {}
-        self.set_grip(spec.grip_closed if payload else spec.grip_open)
+        if tool == "gripper":
+            self.set_grip(spec.grip_closed if payload else spec.grip_open)
         self._q: tuple[float, ...] | None = None
 
     # -- building -----------------------------------------------------------------------------------------
@@ -139,6 +146,8 @@ class Cell:
         self._static_box("plane_left", (0, s.plane_left_y - slab / 2, 0), (span, slab, height))
         self._static_box("plane_right", (0, s.plane_right_y + slab / 2, 0), (span, slab, height))
         self._static_box("plane_top", (0, 0, s.plane_top_z + slab / 2), (span, span, slab))
+        if not s.block_source:
+            return
         center, size = s.source_box(self.payload)
         self.source_center, self.source_size = center, size
         self._static_box("block_source", center, size)
@@ -176,14 +185,21 @@ class Cell:
                 p.removeBody(body, physicsClientId=c)
         self._dynamic, self._dynamic_keys = bodies, keys
 
-    def set_dynamic_mesh(self, vertices: np.ndarray, faces: np.ndarray) -> None:
-        """Make the placed objects one static triangle mesh: ``vertices : (n, 3)``, ``faces : (m, 3)``."""
+    def set_dynamic_mesh(self, vertices: np.ndarray, faces: np.ndarray,
+                         rgba: tuple[float, float, float, float] | None = None) -> None:
+        """Make the placed objects one static triangle mesh: ``vertices : (n, 3)``, ``faces : (m, 3)``; with
+        ``rgba`` it is visible to the renderer too (for screenshots of the cell's own client)."""
         self.clear_dynamic()
         if len(faces) == 0:
             return
-        col = p.createCollisionShape(p.GEOM_MESH, vertices=np.asarray(vertices, float).tolist(),
-                                     indices=np.asarray(faces, int).reshape(-1).tolist(), physicsClientId=self.client)
-        self._dynamic.append(p.createMultiBody(0.0, col, -1, [0, 0, 0], physicsClientId=self.client))
+        v = np.asarray(vertices, float).tolist()
+        idx = np.asarray(faces, int).reshape(-1).tolist()
+        col = p.createCollisionShape(p.GEOM_MESH, vertices=v, indices=idx, physicsClientId=self.client)
+        vis = -1
+        if rgba is not None:
+            vis = p.createVisualShape(p.GEOM_MESH, vertices=v, indices=idx, rgbaColor=list(rgba),
+                                      physicsClientId=self.client)
+        self._dynamic.append(p.createMultiBody(0.0, col, vis, [0, 0, 0], physicsClientId=self.client))
         self._dynamic_keys.append(None)
 
     def clear_dynamic(self) -> None:
@@ -228,7 +244,7 @@ class Cell:
 
     def tcp_pose(self, q: Joints) -> np.ndarray:
         """``(4, 4)`` TCP pose in the world frame from the DH chain."""
-        return dh_fk(q, tcp_offset=TCP_OFFSET)
+        return dh_fk(q, tcp_offset=self.tcp_offset)
 
     def close(self) -> None:
         with contextlib.suppress(p.error):

@@ -46,6 +46,23 @@ GRIPPER_STROKE = 0.14
 #: TCP: between the finger pads, this far from the flange (the pads span z 0.13..0.24)
 TCP_OFFSET = 0.20
 
+#: the print head of case B (a pellet/filament extruder on the flange) and its nozzle: the TCP is the nozzle tip,
+#: TCP z = the nozzle's direction. The nozzle is longer than half a 90 mm segment, so the head stays above the
+#: candidate it prints.
+PRINT_HEAD_BODY = (0.11, 0.11, 0.15)  # x, y, z (along the flange axis)
+NOZZLE_RADIUS = 0.012
+NOZZLE_LENGTH = 0.08
+NOZZLE_TCP_OFFSET = PRINT_HEAD_BODY[2] + NOZZLE_LENGTH
+#: the tools the cell can carry
+TOOLS = ("gripper", "nozzle")
+
+
+def tcp_offset_of(tool: str) -> float:
+    """Flange-to-TCP distance (m) along the flange z of ``tool`` (one of :data:`TOOLS`)."""
+    if tool not in TOOLS:
+        raise ValueError(f"expected a tool in {TOOLS}, got {tool!r}")
+    return TCP_OFFSET if tool == "gripper" else NOZZLE_TCP_OFFSET
+
 LINK_MASSES = (7.1, 12.7, 4.27, 2.0, 2.0, 0.365)
 
 #: a joint vector ``(6,)``: a sequence or an array
@@ -110,6 +127,8 @@ class UR10Spec:
     payload: tuple[float, float, float] | None = None
     #: give links zero mass (a kinematic obstacle: for collision worlds)
     massless: bool = False
+    #: the gripper of case A or the print head of case B (:data:`TOOLS`)
+    tool: str = "gripper"
 
 
 def _rpy_for_z(direction: Sequence[float]) -> tuple[float, float, float]:
@@ -159,7 +178,7 @@ def _box(center: Sequence[float], size: Sequence[float]) -> list[Shape]:
 
 def _link(name: str, shapes: list[Shape], mass: float, rgba: str = "0.7 0.72 0.75 1") -> str:
     inertia = max(mass, 1e-3) * 0.01
-    material = f'<material name="m"><color rgba="{rgba}"/></material>'
+    material = f'<material name="m_{name}"><color rgba="{rgba}"/></material>'  # one per link: pybullet shares by name
     visuals = "".join(sh.xml("visual").replace("</visual>", material + "</visual>") for sh in shapes)
     return (
         f'<link name="{name}"><inertial><mass value="{mass}"/>'
@@ -196,9 +215,15 @@ def arm_shapes() -> dict[str, list[Shape]]:
     }
 
 
-def tool_shapes(payload: tuple[float, float, float] | None = None) -> dict[str, list[Shape]]:
+def tool_shapes(payload: tuple[float, float, float] | None = None, tool: str = "gripper") -> dict[str, list[Shape]]:
     """Gripper body (in the flange frame ``tool0``), one finger each (in its own frame, the inner face at
-    x = 0) and the payload (in the TCP frame)."""
+    x = 0) and the payload (in the TCP frame); for the ``nozzle`` tool the print head and the nozzle (both in the
+    flange frame)."""
+    tcp_offset_of(tool)
+    if tool == "nozzle":
+        hz = PRINT_HEAD_BODY[2]
+        nozzle = _cylinder((0, 0, hz + NOZZLE_LENGTH / 2), (0, 0, 1), NOZZLE_LENGTH, NOZZLE_RADIUS)
+        return {"print_head": _box((0, 0, hz / 2), PRINT_HEAD_BODY), "nozzle": nozzle}
     fx, fz = FINGER_SIZE[0], FINGER_SIZE[2]
     out = {
         "gripper_body": _box((0, 0, GRIPPER_BODY[2] / 2), GRIPPER_BODY),
@@ -214,8 +239,8 @@ def urdf_text(spec: UR10Spec = UR10Spec()) -> str:
     """The URDF of the arm, gripper, TCP frame and optional payload, as a string."""
     m = [0.0] * 6 if spec.massless else list(LINK_MASSES)
     shapes = arm_shapes()
-    tools = tool_shapes(spec.payload)
-    parts = ['<?xml version="1.0"?>', '<robot name="ur10_2f140">']
+    tools = tool_shapes(spec.payload, spec.tool)
+    parts = ['<?xml version="1.0"?>', f'<robot name="ur10_{"2f140" if spec.tool == "gripper" else spec.tool}">']
     parts.append(_link("base_link", shapes["base_link"], 4.0, "0.3 0.3 0.32 1"))
     parent = "base_link"
     for i in range(6):
@@ -230,6 +255,15 @@ def urdf_text(spec: UR10Spec = UR10Spec()) -> str:
     gm = 0.0 if spec.massless else 1.0
     parts.append(_link("tool0", [], 0.0))
     parts.append(_joint("flange", "fixed", parent, "tool0", (DH_A[5], 0, DH_D[5]), (DH_ALPHA[5], 0, 0)))
+    if spec.tool == "nozzle":
+        parts.append(_link("print_head", tools["print_head"], gm * 2.0, "0.2 0.25 0.3 1"))
+        parts.append(_joint("head_mount", "fixed", "tool0", "print_head", (0, 0, 0), (0, 0, 0)))
+        parts.append(_link("nozzle", tools["nozzle"], gm * 0.1, "0.8 0.55 0.2 1"))
+        parts.append(_joint("nozzle_mount", "fixed", "print_head", "nozzle", (0, 0, 0), (0, 0, 0)))
+        parts.append(_link("tcp", [], 0.0))
+        parts.append(_joint("tcp_joint", "fixed", "tool0", "tcp", (0, 0, NOZZLE_TCP_OFFSET), (0, 0, 0)))
+        parts.append("</robot>")
+        return "\n".join(parts)
     parts.append(_link("gripper_body", tools["gripper_body"], gm * 1.5, "0.15 0.15 0.17 1"))
     parts.append(_joint("gripper_mount", "fixed", "tool0", "gripper_body", (0, 0, 0), (0, 0, 0)))
     finger_parent, finger_xyz = "gripper_body", (0.0, 0.0, gz)
@@ -247,15 +281,22 @@ def urdf_text(spec: UR10Spec = UR10Spec()) -> str:
     return "\n".join(parts)
 
 
-def link_frames(q: Joints, grip: float = 0.0) -> dict[str, np.ndarray]:
+def link_frames(q: Joints, grip: float = 0.0, tool: str = "gripper") -> dict[str, np.ndarray]:
     """``(4, 4)`` world poses of the link frames of :func:`urdf_text` (``base_link``, the arm links,
-    ``tool0``, ``gripper_body``, the fingers at half-opening ``grip``, ``tcp``), from the DH chain."""
+    ``tool0``, ``gripper_body``, the fingers at half-opening ``grip``, ``tcp``; or ``print_head``, ``nozzle`` and
+    ``tcp`` of the nozzle tool), from the DH chain."""
     out = {"base_link": np.eye(4)}
     t = np.eye(4)
     for i in range(6):
         frame = t @ dh_transform(0.0, 0.0, 0.0, float(q[i]))
         out[ARM_LINKS[i]] = frame
         t = t @ dh_transform(DH_A[i], DH_D[i], DH_ALPHA[i], float(q[i]))
+    if tool == "nozzle":
+        out["tool0"] = out["print_head"] = out["nozzle"] = t
+        tcp = np.eye(4)
+        tcp[2, 3] = NOZZLE_TCP_OFFSET
+        out["tcp"] = t @ tcp
+        return out
     out["tool0"] = out["gripper_body"] = t
     for name, sign in (("finger_left", 1.0), ("finger_right", -1.0)):
         shift = np.eye(4)

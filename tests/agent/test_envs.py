@@ -1,5 +1,5 @@
-"""Every registered id: the env checkers, a seeded replay over drops that stack, HTTP and in-process agreement,
-bad input, and a worker killed mid-episode."""
+"""Every registered id: the env checkers; for case A's ids a seeded replay over drops that stack, HTTP and
+in-process agreement, bad input, and a worker killed mid-episode (case B's ids: tests/agent/test_printing_env.py)."""
 
 from __future__ import annotations
 
@@ -20,6 +20,9 @@ from agent.envs.backends import HttpBackend, LocalBackend
 from agent.envs.block_stacking import BlockStackingEnv
 from tests.agent.conftest import TOKEN
 from tests.support.poses import SOURCE_ACTION, action_at
+
+#: case A's ids (the others are case B's, tested in test_printing_env.py)
+CASE_A_IDS = tuple(i for i in ENV_IDS if "BlockStacking" in i)
 
 #: fixed actions: random ones (most collide at P1)
 ACTIONS = np.random.default_rng(7).uniform(-1, 1, size=(6, 6)).astype(np.float32)
@@ -58,9 +61,10 @@ def replay(env: gym.Env, seed: int, actions: np.ndarray) -> tuple[list[Any], lis
 
 
 def test_one_list_of_ids() -> None:
-    assert ENV_IDS == ("deepbuilder/BlockStacking-v0", "deepbuilder/BlockStackingLocal-v0")
+    assert ENV_IDS == ("deepbuilder/BlockStacking-v0", "deepbuilder/BlockStackingLocal-v0",
+                       "deepbuilder/Printing-v0", "deepbuilder/PrintingLocal-v0")
     assert all(i in gym.registry for i in ENV_IDS)
-    assert [e.needs_manager for e in ENVS] == [True, False]
+    assert [e.needs_manager for e in ENVS] == [True, False, True, False]
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
@@ -73,7 +77,7 @@ def test_env_checkers(env_id: str, env_kwargs: Any) -> None:
         env.close()
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", CASE_A_IDS)
 def test_seeded_replay_is_reproducible(env_id: str, env_kwargs: Any) -> None:
     env = gym.make(env_id, **env_kwargs(env_id, f"replay-{env_id.split('/')[1]}"))
     try:
@@ -94,7 +98,7 @@ def test_seeded_replay_is_reproducible(env_id: str, env_kwargs: Any) -> None:
 def test_http_and_in_process_agree(env_kwargs: Any) -> None:
     """The same scene code behind HTTP and in-process: same rewards and (noise-free) observations."""
     results = []
-    for env_id in ENV_IDS:
+    for env_id in CASE_A_IDS:
         env = gym.make(env_id, obs_noise_std=0.0, **env_kwargs(env_id, "agree"))
         try:
             results.append(replay(env, 5, BUILD))
@@ -123,7 +127,7 @@ def test_episode_is_twenty_drops_ended_by_truncation() -> None:
         env.close()
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", CASE_A_IDS)
 def test_bad_actions(env_id: str, env_kwargs: Any) -> None:
     env = cast(BlockStackingEnv, gym.make(env_id, **env_kwargs(env_id, f"bad-{env_id.split('/')[1]}")).unwrapped)
     try:
@@ -196,7 +200,7 @@ def test_worker_killed_mid_episode_truncates_and_next_reset_works(manager_url: s
         client.close()
 
 
-@pytest.mark.parametrize("env_id", ENV_IDS)
+@pytest.mark.parametrize("env_id", CASE_A_IDS)
 def test_screenshots_per_action_when_switched_on(env_id: str, env_kwargs: Any, tmp_path: Any) -> None:
     import zipfile
 

@@ -18,12 +18,13 @@ from services.errors import InvalidInput, NotFound
 ROOT = Path(__file__).resolve().parents[2]
 
 ENGINES = ("pybullet", "trimesh", "manifold3d", "simulation.sim", "simulation.planning",
-           "simulation.worker.scenes.block_stacking", "simulation.worker.scenes.block_drop", "geometry_service")
+           "simulation.worker.scenes.block_stacking", "simulation.worker.scenes.block_drop",
+           "simulation.worker.scenes.printing", "simulation.state", "geometry_service")
 
 
 def _engines_loaded(tmp_path: Path, first: str = "") -> list[str]:
     """The engine modules loaded in a fresh interpreter after ``first``, building the manager's app, listing its
-    scenes and validating args of both built-in scenes through the manager's own check."""
+    scenes and validating args of the built-in scenes through the manager's own check."""
     code = textwrap.dedent(f"""
         import sys
         {first}
@@ -34,8 +35,9 @@ def _engines_loaded(tmp_path: Path, first: str = "") -> list[str]:
 
         app = create_app(Settings(data_dir={str(tmp_path)!r}))
         sup = app.state.supervisor
-        assert len(sup.describe_scenes()["scenes"]) == 2
+        assert len(sup.describe_scenes()["scenes"]) == 3
         check_args("block_stacking", sup.scene_spec("block_stacking"), "act", {{"action": [0.1] * 6}})
+        check_args("printing", sup.scene_spec("printing"), "act", {{"action": [0.1] * 7}})
         check_args("block_drop", sup.scene_spec("block_drop"), "drop", {{"pose": {{"position": [0, 0, 0.1]}}}})
         try:
             check_args("block_stacking", sup.scene_spec("block_stacking"), "act", {{"action": [0.1] * 5}})
@@ -97,5 +99,5 @@ def test_unknown_command_and_scene(sup: Supervisor) -> None:
         check_args("block_drop", sup.scene_spec("block_drop"), "act", {})
     assert err.value.code == "unknown_command"
     with pytest.raises(NotFound) as err:
-        sup.scene_spec("printing")
+        sup.scene_spec("welding")
     assert err.value.code == "unknown_scene"

@@ -28,6 +28,7 @@ from services.app import OrjsonResponse
 from services.auth import TokenDep
 from services.errors import Forbidden, InvalidInput, NotFound
 from services.openapi import error_responses
+from services.schemas import session_files
 from simulation.worker.scenes.spec import SceneSpec
 
 router = APIRouter(prefix="/instances", tags=["instances"], responses=error_responses(422))
@@ -206,12 +207,13 @@ def _timeout(settings: Settings, asked: float | None, admin: bool) -> float:
     return min(asked, settings.max_call_timeout_s)
 
 
-@router.get("/{instance_id}/images", summary="Zip of the session's screenshots (Images)",
+@router.get("/{instance_id}/images", summary="Zip of the session's screenshots and exports (Images)",
             description="Readable without credentials; `clear=true` deletes them and needs the instance's lease "
                         "(`X-Deepbuilder-Lease`) or the admin token.",
             response_class=Response, openapi_extra={"security": [{}, *LEASE_OR_TOKEN]},
             responses={200: {"content": {"application/zip": {"schema": {"type": "string", "format": "binary"}}},
-                             "description": "a zip of the session's PNG screenshots (empty if none were taken)"},
+                             "description": "a zip of the session's PNG screenshots and exported "
+                                            "models (GLB, .3dm, STL, OBJ, PLY; empty if there are none)"},
                        **_documented(e401=_TOKEN, e403=f"clear=true with {_LEASE}", e404=_UNKNOWN, e422="bad query")})
 async def get_images(
     instance_id: str, sup: SupervisorDep, settings: SettingsDep, request: Request,
@@ -221,7 +223,7 @@ async def get_images(
     inst = sup.get(instance_id)
     if clear:
         authorize(settings, inst, Credentials.of(request.headers), "clear the images of")
-    files = sorted(inst.session_dir.glob("*.png")) if inst.session_dir.is_dir() else []
+    files = session_files(inst.session_dir)
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_STORED) as zf:
         for f in files:

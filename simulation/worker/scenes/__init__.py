@@ -17,6 +17,7 @@ from simulation.worker.scenes.base import Scene
 BUILTIN_SCENES: dict[str, str] = {
     "block_drop": "simulation.worker.scenes.block_drop:BlockDropScene",
     "block_stacking": "simulation.worker.scenes.block_stacking:BlockStackingScene",
+    "printing": "simulation.worker.scenes.printing:PrintingScene",
 }
 
 

@@ -36,7 +36,7 @@ import numpy as np
 import pybullet as p
 
 from services.errors import InvalidInput
-from simulation.planning import plan
+from simulation.planning.home import plan_from_home
 from simulation.sim import world
 from simulation.sim.arm_bodies import ArmBodies
 from simulation.sim.cell import Cell, CellSpec
@@ -255,29 +255,8 @@ class BlockStackingScene(Scene):
     # ------------------------------------------------------------------ steps
     def _plan(self, q: np.ndarray, *, keep_path: bool = False) -> dict[str, Any]:
         s = self.cell_spec
-        home = np.asarray(s.home)
-        t0 = time.perf_counter()
-        if self.cfg.plan_direct_first and self._segment_free(home, q):
-            path = np.stack([home, q])
-            out: dict[str, Any] = {"planner": self.cfg.planner, "direct": True, "solved": True, "iterations": 0}
-        else:
-            res = plan(self.cfg.planner, s.planning_lower, s.planning_upper, home, q, self.cell.is_valid,
-                       max_iterations=self.cfg.plan_max_iterations, timeout=self.cfg.plan_timeout_s,
-                       resolution=self.cfg.plan_resolution, seed=(self.seed * 1_000_003 + self.actions) & 0xFFFFFFFF,
-                       range=self.cfg.plan_range, connection_range=self.cfg.plan_connection_range)
-            path = res.path
-            out = {"planner": res.planner, "direct": False, "solved": res.solved, "iterations": res.iterations}
-        out["waypoints"] = len(path)
-        out["seconds"] = time.perf_counter() - t0
-        if keep_path:
-            out["path"] = path.tolist()
-        return out
-
-    def _segment_free(self, a: np.ndarray, b: np.ndarray) -> bool:
-        """Check the straight joint segment at the planner's resolution, coarse-to-fine (bisection order)."""
-        extent = float(np.linalg.norm(np.subtract(self.cell_spec.planning_upper, self.cell_spec.planning_lower)))
-        n = max(1, math.ceil(float(np.linalg.norm(b - a)) / (self.cfg.plan_resolution * extent)))
-        return all(self.cell.is_valid(a + (b - a) * (k / n)) for k in _bisection_order(n))
+        return plan_from_home(self.cfg, np.asarray(s.home), q, s.planning_lower, s.planning_upper, self.cell.is_valid,
+                              self.seed * 1_000_003 + self.actions, keep_path=keep_path)
 
     def _drop(self, q: np.ndarray, tcp_pos: np.ndarray, tcp_quat: np.ndarray) -> tuple[np.ndarray, dict, bool]:
         c, s = self.client, self.cell_spec
@@ -346,18 +325,3 @@ class BlockStackingScene(Scene):
     def close(self) -> None:
         world.disconnect(self.client)
         self.cell.close()
-
-
-def _bisection_order(n: int) -> list[int]:
-    """Indices 1..n, coarse first (n, n/2, n/4, 3n/4, ...), as OMPL's discrete motion validator checks."""
-    order, seen = [n], {n}
-    step = n
-    while step > 1:
-        step = max(1, step // 2)
-        for k in range(step, n, step):
-            if k not in seen:
-                seen.add(k)
-                order.append(k)
-    return order
-
-

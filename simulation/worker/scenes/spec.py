@@ -41,6 +41,7 @@ PING = CommandSpec(NoArgs, "A no-op round trip (every scene has it).")
 BUILTIN_SPECS: dict[str, str] = {
     "block_drop": "simulation.worker.scenes.block_drop_spec:SPEC",
     "block_stacking": "simulation.worker.scenes.block_stacking_spec:SPEC",
+    "printing": "simulation.worker.scenes.printing_spec:SPEC",
 }
 
 

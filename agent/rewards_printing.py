@@ -1,0 +1,344 @@
+"""Reward shaping for 3D printing (case study B): a documented, replaceable function of the step info.
+
+The scene measures; the client decides what is good. :func:`print_reward` turns one step's
+:class:`~agent.envs.printing_api.PrintStepInfo` into a scalar in [0, 1] with one of two presets.
+
+Shared factors (each in [0, 1])
+-------------------------------
+* distance factor ``f_d``: nearer TCP to the state mesh is better, linear: 1 at ``tcp_state_distance <= prox_d_min``
+  (0.0 m), 0 at ``>= prox_d_max`` (0.3 m). Our choice of range: the paper prints none; 0.3 m is about two segment
+  lengths, so the factor pays only for poses from which a candidate can reach the structure. No state mesh
+  (distance ``inf``) gives 0.
+* tilt factor ``f_t``: 1 with the nozzle vertical (``tcp_tilt = 0``), 0 at ``tilt_max`` = 45 deg (the paper's
+  limit of printable layer tilt) and beyond, linear in between; the tilt's sign is ignored.
+* printable: the scene's ``printable`` flag AND NOT ``toolpath_failed``. A candidate the scene calls printable but
+  for which no tool path could be generated (the paper's ~5 % failures) cannot be printed: it earns neither the
+  printability nor the structure term (our decision; ``toolpath_failed_is_unprintable=False`` pays it as the
+  printability ratio alone would). The printability ratio is paid only for a printable action; an unprintable one
+  earns 0 for it whatever ratio the scene reports.
+
+``PAPER`` (default: the paper's section 3.2 text, "Reward shaping R3")
+---------------------------------------------------------------------
+::
+
+    r = 0                                                      collision (any class) or unreachable pose
+    r = w_prox * f_d * f_t + w_print * ratio + w_struct * s    otherwise (ratio, s: 0 unless printable)
+
+* proximity, up to ``w_prox = 0.4`` ("a small reward of up to 0.4"): ``w_prox * f_d * f_t``. The paper's text
+  calls the proximity ratio "the sum" of the distance and the orientation terms; we default to their PRODUCT
+  (as the authors' code does, ``proximity x tilt factor``): a sum pays 0.2 for a vertical nozzle anywhere in the
+  room, which a policy learns to collect without approaching the structure. ``proximity_combine="mean"`` gives
+  the text's reading, ``w_prox * (f_d + f_t) / 2``.
+* printability, up to ``w_print = 0.3``: ``w_print * printability_ratio`` (ratio clipped to [0, 1]).
+* structure, up to ``w_struct = 0.3``, only when printable: ``s = clip(min(dh / h_seg, dA / A_face), 0, 1) * (1 -
+  min(disp_mean / displacement_worst, 1))`` with ``dh = height_gain``, ``h_seg = segment_size[2]`` (the segment
+  height: the most one action can add), ``dA = covered_area_gain``, ``A_face = segment_size[0] * segment_size[2]``
+  (the candidate's front face, x times z: the most one action can add to the unsupported covered area) and
+  ``displacement_worst = 0.02`` m (the paper: 2 cm mean segment displacement is the worst). The paper takes the
+  minimum of the two ratios, so only a segment that both rises and overhangs earns it;
+  ``structure_combine="max"`` or ``"mean"`` are the alternatives.
+* The paper does not print how the 0.6 above the proximity is split between printability and structure:
+  0.3 / 0.3 is our choice. Range: 0 to 0.4 + 0.3 + 0.3 = 1.
+
+``ORIGINAL`` (the authors' code)
+--------------------------------
+::
+
+    r = stage                                                  collision or unreachable
+    r = 0.2 + 0.3 * f_d * f_t + 0.2 * ratio + 0.3 * g          free and reachable (ratio, g: 0 unless printable)
+    g = min(1, max(dh, 0) / 90 mm + max(dA, 0) / 8100 mm^2)
+
+* staged collision credit for the stage that failed. The original lists its stages as self / wall / table /
+  state / combination (0 / 0.04 / 0.08 / 0.12 / 0.16). Our scene checks self, table, walls_ceiling, state and
+  then P2 (path planning), and reports the FIRST hit; so we give the credit in OUR check order, each class one
+  stage above the one checked before it: ``"self"`` 0, ``"table"`` 0.04, ``"walls_ceiling"`` 0.08, ``"state"``
+  0.12, unreachable (no collision, but P2 found no path) 0.16, free and reachable 0.2. This swaps the original's
+  wall and table credits: a pose that clears the table check has passed one more stage than one that hit the
+  table, and the credit should say so. An unknown collision class gets the lowest credit (that of ``"self"``).
+* the printability and growth terms are gated on printable as in ``PAPER`` (a non-printed candidate changes
+  nothing, so its gains would be 0 anyway; the gate makes sure an inconsistent reply never pays). No deformation
+  factor: the original code has none.
+* Range: 0 to 0.2 + 0.3 + 0.2 + 0.3 = 1.
+
+Gaming and bad values
+---------------------
+* Negative gains never pay: ``dh`` and ``dA`` are clipped at 0 (a structure that sinks or loses overhang earns
+  what an unchanged one earns, not less, and never more).
+* A NaN or inf anywhere is the worst case for its term: distance, tilt, ratio, gains or segment size non-finite
+  -> that factor is 0; a non-finite mean displacement -> deformation factor 0 (no structure credit). A negative
+  distance (TCP inside the mesh) counts as ``prox_d_min``; a negative displacement as 0. A segment size that is
+  missing or not positive gives no structure ratio.
+* :class:`PrintRewardParams` refuses constants whose best total exceeds 1 or that are negative or non-finite; the
+  total is additionally clipped to [0, 1] (rounding), so it is always finite and within [0, 1].
+
+To use another shaping, pass any ``Callable[[PrintStepInfo], PrintRewardTerms]`` as the env's ``reward_fn`` (or a
+:class:`PrintRewardParams` with other constants via :func:`make_print_reward_fn`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, fields
+from typing import Literal
+
+from agent.envs.printing_api import NO_COLLISION, PrintStepInfo
+
+Preset = Literal["paper", "original"]
+
+
+@dataclass(frozen=True)
+class PrintRewardParams:
+    """Every constant of the case-B shaping; defaults are the ``PAPER`` preset (see the module doc)."""
+
+    preset: Preset = "paper"
+    # -- shared factors
+    #: distance factor: 1 at <= prox_d_min, 0 at >= prox_d_max (m), linear in between
+    prox_d_min: float = 0.0
+    prox_d_max: float = 0.3
+    #: tilt factor: 1 at 0, 0 at >= tilt_max (rad; 45 deg, the paper's printable limit)
+    tilt_max: float = math.pi / 4
+    #: a printable candidate without a tool path earns no printability and no structure credit
+    toolpath_failed_is_unprintable: bool = True
+    # -- PAPER
+    w_prox: float = 0.4
+    w_print: float = 0.3
+    w_struct: float = 0.3
+    #: mean segment displacement (m) at which the deformation factor reaches 0
+    displacement_worst: float = 0.02
+    #: how distance and tilt factors combine: product (authors' code, default) or mean (the text's "sum")
+    proximity_combine: Literal["product", "mean"] = "product"
+    #: how the height and area ratios combine: the paper's min, or max / mean
+    structure_combine: Literal["min", "max", "mean"] = "min"
+    # -- ORIGINAL
+    stage_self: float = 0.0
+    stage_table: float = 0.04
+    stage_walls_ceiling: float = 0.08
+    stage_state: float = 0.12
+    stage_unreachable: float = 0.16
+    stage_free: float = 0.2
+    orig_w_prox: float = 0.3
+    orig_w_print: float = 0.2
+    orig_w_struct: float = 0.3
+    #: height gain (m) and covered-area gain (m^2) that together fill the growth term: 90 mm, 8100 mm^2
+    orig_height_norm: float = 0.09
+    orig_area_norm: float = 0.0081
+
+    def __post_init__(self) -> None:
+        if self.preset not in ("paper", "original"):
+            raise ValueError(f"expected preset 'paper' or 'original', got {self.preset!r}")
+        if self.proximity_combine not in ("product", "mean"):
+            raise ValueError(f"expected proximity_combine 'product' or 'mean', got {self.proximity_combine!r}")
+        if self.structure_combine not in ("min", "max", "mean"):
+            raise ValueError(f"expected structure_combine 'min', 'max' or 'mean', got {self.structure_combine!r}")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            numeric = isinstance(value, int | float) and not isinstance(value, bool)
+            if numeric and not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"expected {f.name} finite and >= 0, got {value}")
+        if self.prox_d_max <= self.prox_d_min:
+            raise ValueError(f"expected prox_d_max > prox_d_min, got {self.prox_d_min}, {self.prox_d_max}")
+        for name in ("tilt_max", "displacement_worst", "orig_height_norm", "orig_area_norm"):
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"expected {name} > 0, got {getattr(self, name)}")
+        if self.best_total > 1.0 + 1e-9:
+            raise ValueError(f"expected the best total of preset {self.preset!r} <= 1, got {self.best_total}")
+
+    @property
+    def best_total(self) -> float:
+        """The most one action can earn under the active preset (1.0 with the defaults)."""
+        if self.preset == "paper":
+            return self.w_prox + self.w_print + self.w_struct
+        stages = (self.stage_self, self.stage_table, self.stage_walls_ceiling, self.stage_state,
+                  self.stage_unreachable, self.stage_free)
+        return max(max(stages), self.stage_free + self.orig_w_prox + self.orig_w_print + self.orig_w_struct)
+
+
+PAPER = PrintRewardParams()
+ORIGINAL = PrintRewardParams(preset="original")
+PRESETS: dict[str, PrintRewardParams] = {"paper": PAPER, "original": ORIGINAL}
+
+
+@dataclass(frozen=True)
+class PrintRewardTerms:
+    """The reward of one step and its parts.
+
+    ``total = stage + proximity + printability + structure`` (``stage`` is the ORIGINAL preset's collision-stage
+    credit, 0 under PAPER). The ``f_*`` fields are the [0, 1] factors behind the terms, for logging; they are not
+    summed. After a collision or an unreachable pose every field but ``stage`` (and ``total``) is 0.
+    """
+
+    total: float
+    stage: float = 0.0
+    proximity: float = 0.0
+    printability: float = 0.0
+    structure: float = 0.0
+    f_distance: float = 0.0
+    f_tilt: float = 0.0
+    #: 1.0 when the action counted as printable, else 0.0
+    f_printable: float = 0.0
+    #: the structure ratio before the deformation factor (PAPER), or the growth ratio g (ORIGINAL)
+    f_structure: float = 0.0
+    #: 1 - min(mean displacement / displacement_worst, 1) (PAPER; 0 under ORIGINAL)
+    f_deformation: float = 0.0
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+PrintRewardFn = Callable[[PrintStepInfo], PrintRewardTerms]
+
+
+# ------------------------------------------------------------------------------------------------ the factors
+def _clip01(x: float) -> float:
+    """``x`` in [0, 1]; a non-finite value is 0 (the worst case)."""
+    return min(max(x, 0.0), 1.0) if math.isfinite(x) else 0.0
+
+
+def _gain(x: float) -> float:
+    """A gain that pays: >= 0; a negative or non-finite gain is 0."""
+    return max(x, 0.0) if math.isfinite(x) else 0.0
+
+
+def distance_factor(d: float, p: PrintRewardParams = PAPER) -> float:
+    """1 at ``d <= prox_d_min``, 0 at ``d >= prox_d_max``, linear between; 0 for a non-finite ``d`` (m)."""
+    if not math.isfinite(d):
+        return 0.0
+    clipped = min(max(d, p.prox_d_min), p.prox_d_max)
+    return (p.prox_d_max - clipped) / (p.prox_d_max - p.prox_d_min)
+
+
+def tilt_factor(tilt: float, p: PrintRewardParams = PAPER) -> float:
+    """1 with the nozzle vertical, 0 at ``|tilt| >= tilt_max`` (rad), linear between; 0 for a non-finite tilt."""
+    if not math.isfinite(tilt):
+        return 0.0
+    return 1.0 - min(abs(tilt), p.tilt_max) / p.tilt_max
+
+
+def proximity_factor(info: PrintStepInfo, p: PrintRewardParams = PAPER) -> tuple[float, float, float]:
+    """``(combined, f_distance, f_tilt)``: the proximity ratio in [0, 1] and its two factors."""
+    fd = distance_factor(info.tcp_state_distance, p)
+    ft = tilt_factor(info.tcp_tilt, p)
+    combined = fd * ft if p.proximity_combine == "product" else 0.5 * (fd + ft)
+    return combined, fd, ft
+
+
+def counts_as_printable(info: PrintStepInfo, p: PrintRewardParams = PAPER) -> bool:
+    """The scene's ``printable``, and not ``toolpath_failed`` (unless ``toolpath_failed_is_unprintable`` is off)."""
+    return bool(info.printable) and not (p.toolpath_failed_is_unprintable and info.toolpath_failed)
+
+
+def deformation_factor(displacement_mean: float, p: PrintRewardParams = PAPER) -> float:
+    """``1 - min(displacement_mean / displacement_worst, 1)``; 0 for a non-finite displacement (m)."""
+    if not math.isfinite(displacement_mean):
+        return 0.0
+    return 1.0 - min(max(displacement_mean, 0.0) / p.displacement_worst, 1.0)
+
+
+def _ratio(gain: float, norm: float) -> float:
+    """``max(gain, 0) / norm`` clipped to [0, 1]; 0 when the norm is missing, not positive or not finite."""
+    if not (math.isfinite(norm) and norm > 0.0):
+        return 0.0
+    return _clip01(_gain(gain) / norm)
+
+
+def structure_ratio(info: PrintStepInfo, p: PrintRewardParams = PAPER) -> float:
+    """The paper's structural performance before deformation: ``min(dh / h_seg, dA / A_face)`` in [0, 1]."""
+    rh = _ratio(info.height_gain, info.segment_height)
+    ra = _ratio(info.covered_area_gain, info.segment_front_face)
+    if p.structure_combine == "min":
+        return min(rh, ra)
+    if p.structure_combine == "max":
+        return max(rh, ra)
+    return 0.5 * (rh + ra)
+
+
+def original_growth(info: PrintStepInfo, p: PrintRewardParams = ORIGINAL) -> float:
+    """The authors' growth ratio ``min(1, dh / 90 mm + dA / 8100 mm^2)``, gains clipped at >= 0."""
+    return min(1.0, _gain(info.height_gain) / p.orig_height_norm + _gain(info.covered_area_gain) / p.orig_area_norm)
+
+
+def collision_stage(info: PrintStepInfo, p: PrintRewardParams = ORIGINAL) -> float:
+    """The ORIGINAL preset's staged credit: which check the action failed (see the module doc)."""
+    stages = {
+        "self": p.stage_self,
+        "table": p.stage_table,
+        "walls_ceiling": p.stage_walls_ceiling,
+        "state": p.stage_state,
+    }
+    if info.collision not in NO_COLLISION:
+        lowest = min(p.stage_self, p.stage_table, p.stage_walls_ceiling, p.stage_state, p.stage_unreachable)
+        return stages.get(str(info.collision).strip().lower(), lowest)
+    return p.stage_unreachable if not info.reachable else p.stage_free
+
+
+# ------------------------------------------------------------------------------------------------ the reward
+def _bounded(terms: PrintRewardTerms) -> PrintRewardTerms:
+    total = terms.total
+    total = min(max(total, 0.0), 1.0) if math.isfinite(total) else 0.0
+    return terms if total == terms.total else PrintRewardTerms(**{**terms.as_dict(), "total": total})
+
+
+def _paper(info: PrintStepInfo, p: PrintRewardParams) -> PrintRewardTerms:
+    if info.collided:
+        return PrintRewardTerms(total=0.0)
+    prox_ratio, fd, ft = proximity_factor(info, p)
+    proximity = p.w_prox * prox_ratio
+    printable = counts_as_printable(info, p)
+    printability = p.w_print * _clip01(info.printability_ratio) if printable else 0.0
+    f_struct = structure_ratio(info, p) if printable else 0.0
+    f_def = deformation_factor(info.displacement_mean, p) if printable else 0.0
+    structure = p.w_struct * f_struct * f_def
+    return PrintRewardTerms(
+        total=proximity + printability + structure,
+        proximity=proximity,
+        printability=printability,
+        structure=structure,
+        f_distance=fd,
+        f_tilt=ft,
+        f_printable=float(printable),
+        f_structure=f_struct,
+        f_deformation=f_def,
+    )
+
+
+def _original(info: PrintStepInfo, p: PrintRewardParams) -> PrintRewardTerms:
+    stage = collision_stage(info, p)
+    if info.collided:
+        return PrintRewardTerms(total=stage, stage=stage)
+    prox_ratio, fd, ft = proximity_factor(info, p)
+    proximity = p.orig_w_prox * prox_ratio
+    printable = counts_as_printable(info, p)
+    printability = p.orig_w_print * _clip01(info.printability_ratio) if printable else 0.0
+    g = original_growth(info, p) if printable else 0.0
+    structure = p.orig_w_struct * g
+    return PrintRewardTerms(
+        total=stage + proximity + printability + structure,
+        stage=stage,
+        proximity=proximity,
+        printability=printability,
+        structure=structure,
+        f_distance=fd,
+        f_tilt=ft,
+        f_printable=float(printable),
+        f_structure=g,
+    )
+
+
+def print_reward(info: PrintStepInfo, params: PrintRewardParams = PAPER) -> PrintRewardTerms:
+    """The reward of one print action under ``params.preset`` (see the module doc); always within [0, 1]."""
+    terms = _paper(info, params) if params.preset == "paper" else _original(info, params)
+    return _bounded(terms)
+
+
+def make_print_reward_fn(params: PrintRewardParams | str = PAPER) -> PrintRewardFn:
+    """A reward function for a preset name (``"paper"``, ``"original"``) or other constants, e.g.
+    ``make_print_reward_fn(PrintRewardParams(w_print=0.2, w_struct=0.4))``."""
+    if isinstance(params, str) and params not in PRESETS:
+        raise ValueError(f"expected a preset in {sorted(PRESETS)}, got {params!r}")
+    p = PRESETS[params] if isinstance(params, str) else params
+
+    def fn(info: PrintStepInfo) -> PrintRewardTerms:
+        return print_reward(info, p)
+
+    return fn

@@ -1,0 +1,142 @@
+"""The printing cell of case B: the UR10 cell of case A with a print head instead of the gripper, no block source.
+
+It maps an action to joints and a TCP pose, and classes a pose like the original's staged re-planning: the first
+hit in the order ``self`` (the robot against itself), ``table``, ``walls_ceiling`` (the five safety planes),
+``state`` (the printed structure, a triangle mesh), else ``none``.
+
+Actions (7 values in [-1, 1]; values outside are clipped by the caller):
+
+* ``joints`` (the paper, 3.2.4): ``q = centre + a[:6] * span`` (axes 1-3 +-45 deg, 4-6 +-90 deg by default),
+  ``a[6]`` the candidate's rotation about TCP z (+-90 deg).
+* ``pose``: ``a[0:3]`` the TCP position over the play field and ``pose_z_range``; ``a[3:5]`` the nozzle's lean,
+  mapped onto the disc of radius ``max_tilt`` (tilt = max_tilt * min(1, |(a3, a4)|), towards atan2(a4, a3));
+  ``a[5]`` the TCP's yaw about the vertical (it picks the wrist's turn, not the candidate's shape); ``a[6]`` the
+  candidate's rotation. The joints come from the closed-form IK (:mod:`simulation.sim.ur_ik`), the solution
+  nearest the centre pose; none within the joint limits -> the pose is unreachable.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from simulation.sim.cell import Cell, CellSpec, CollisionResult
+from simulation.sim.ur10 import quat_from_matrix
+from simulation.sim.ur_ik import ik_nearest
+
+PRINT_COLLISION_CLASSES = ("none", "self", "table", "walls_ceiling", "state")
+#: the nozzle straight down: TCP x along world x, z down
+DOWN = np.diag([1.0, -1.0, -1.0])
+
+
+@dataclass(frozen=True)
+class ActionPose:
+    """An action resolved: ``joints : (6,)`` (None when the IK found no solution), ``tcp : (4, 4)`` (the requested
+    pose in pose mode, the forward kinematics in joints mode) and the candidate's ``rotation`` (rad)."""
+
+    joints: np.ndarray | None
+    tcp: np.ndarray
+    rotation: float
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.tcp[:3, 3].copy()
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        return quat_from_matrix(self.tcp[:3, :3])
+
+
+def action_at(cfg: object, x: float, y: float, z: float, rotation: float = 0.0) -> list[float]:
+    """The 7-value action (either mode of ``cfg``, a ``PrintingConfig``) whose nozzle points straight down with
+    its tip at ``(x, y, z)`` (m, base frame) and the candidate turned by ``rotation`` (rad); for scripted prints,
+    tests and benchmarks. Raises ValueError when the pose lies outside the action's range."""
+    c = cfg
+    rot = rotation / math.radians(c.rotation_span_deg)  # type: ignore[attr-defined]
+    if c.action_mode == "pose":  # type: ignore[attr-defined]
+        (fx, fy), (sx, sy) = c.field_center, c.field_size  # type: ignore[attr-defined]
+        z0, z1 = c.pose_z_range  # type: ignore[attr-defined]
+        a = [(x - fx) / (sx / 2), (y - fy) / (sy / 2), 2 * (z - z0) / (z1 - z0) - 1, 0.0, 0.0, 0.0, rot]
+    else:
+        from simulation.sim.ur10 import NOZZLE_TCP_OFFSET
+
+        tcp = np.eye(4)
+        tcp[:3, :3] = DOWN
+        tcp[:3, 3] = [x, y, z]
+        centre = np.asarray(c.centre_pose)  # type: ignore[attr-defined]
+        span = np.radians(np.asarray(c.joint_span_deg))  # type: ignore[attr-defined]
+        q = ik_nearest(tcp, NOZZLE_TCP_OFFSET, centre, centre - span, centre + span)
+        if q is None:
+            raise ValueError(f"expected a pose the joint action reaches from the centre pose, got {(x, y, z)}")
+        a = [*((q - centre) / span).tolist(), rot]
+    if max(abs(v) for v in a) > 1.0 + 1e-9:
+        raise ValueError(f"expected {(x, y, z)} within the action's range, got the action {a}")
+    return [float(min(1.0, max(-1.0, v))) for v in a]
+
+
+def lean(tilt: float, azimuth: float) -> np.ndarray:
+    """Rotation (3, 3) tilting a vertical axis by ``tilt`` rad towards the horizontal direction ``azimuth``."""
+    axis = np.array([-math.sin(azimuth), math.cos(azimuth), 0.0])
+    c, s = math.cos(tilt), math.sin(tilt)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + s * k + (1 - c) * (k @ k)
+
+
+class PrintCell:
+    """The collision world of the printing cell and the action mapping (``cfg`` is a ``PrintingConfig``)."""
+
+    def __init__(self, cfg: object) -> None:
+        self.cfg = cfg
+        self.spec = CellSpec(block_source=False)
+        self.cell = Cell(self.spec, tool="nozzle")
+        c = cfg
+        self.centre = np.asarray(c.centre_pose, dtype=np.float64)  # type: ignore[attr-defined]
+        self.span = np.radians(np.asarray(c.joint_span_deg, dtype=np.float64))  # type: ignore[attr-defined]
+        self.rotation_span = math.radians(c.rotation_span_deg)  # type: ignore[attr-defined]
+        self.mode: str = c.action_mode  # type: ignore[attr-defined]
+
+    # -- actions ------------------------------------------------------------------------------------------
+    def resolve(self, a: np.ndarray) -> ActionPose:
+        """The joints, TCP pose and candidate rotation of a clipped action ``a : (7,)``."""
+        rotation = float(a[6]) * self.rotation_span
+        if self.mode == "joints":
+            q = self.centre + a[:6] * self.span
+            # the same configuration within the planner's box (+-pi): a joint turned by 2 pi is the same pose
+            q = np.arctan2(np.sin(q), np.cos(q))
+            return ActionPose(q, self.cell.tcp_pose(q), rotation)
+        c = self.cfg
+        (fx, fy), (sx, sy) = c.field_center, c.field_size  # type: ignore[attr-defined]
+        z0, z1 = c.pose_z_range  # type: ignore[attr-defined]
+        pos = np.array([fx + 0.5 * sx * a[0], fy + 0.5 * sy * a[1], z0 + 0.5 * (z1 - z0) * (a[2] + 1.0)])
+        tilt = math.radians(c.max_tilt_deg) * min(1.0, math.hypot(a[3], a[4]))  # type: ignore[attr-defined]
+        azimuth = math.atan2(a[4], a[3])
+        yaw = float(a[5]) * math.radians(c.yaw_span_deg)  # type: ignore[attr-defined]
+        cy, sy_ = math.cos(yaw), math.sin(yaw)
+        rz = np.array([[cy, -sy_, 0.0], [sy_, cy, 0.0], [0.0, 0.0, 1.0]])
+        tcp = np.eye(4)
+        tcp[:3, :3] = lean(tilt, azimuth) @ rz @ DOWN
+        tcp[:3, 3] = pos
+        q = ik_nearest(tcp, self.cell.tcp_offset, self.centre, self.spec.planning_lower, self.spec.planning_upper)
+        return ActionPose(q, tcp, rotation)
+
+    # -- checks -------------------------------------------------------------------------------------------
+    def check(self, q: np.ndarray) -> CollisionResult:
+        """The pose's class in :data:`PRINT_COLLISION_CLASSES` (first hit in that order) and what was hit."""
+        res = self.cell.check(q)
+        if res.cls == "static":
+            table = tuple(h for h in res.hits if h == "table")
+            if table:
+                return CollisionResult("table", table)
+            return CollisionResult("walls_ceiling", res.hits)
+        if res.cls == "dynamic":
+            return CollisionResult("state", res.hits)
+        return res
+
+    def set_state_mesh(self, vertices: np.ndarray, faces: np.ndarray) -> None:
+        """The structure as the obstacle of P1 and P2 (``vertices : (n, 3)``, ``faces : (m, 3)``), visible."""
+        self.cell.set_dynamic_mesh(vertices, faces, rgba=(0.93, 0.55, 0.25, 1.0))
+
+    def close(self) -> None:
+        self.cell.close()

@@ -1,0 +1,194 @@
+"""The structure a printing episode grows: initial blocks, printed segments, the table as support, deformation.
+
+The solid is a manifold3d object (no meshes on the way between printability, union and measures). Its parts:
+
+* initial blocks: seeded cuboids standing on the table (z = 0) inside the block region, never overlapping
+  (their circumscribed circles are kept apart), fixed in the deformation;
+* printed segments: what :meth:`geometry_service.lib.printability.Printability.addition_world` adds (the segment
+  with its 1 mm embedding), clipped to z >= 0 so that nothing reaches into the table; each is one shape-matched
+  particle cluster (:mod:`simulation.sim.deformation`), linked to the particles it touches;
+* the table: with ``seed_on_table`` (the paper's permission to seed) a slab under the play field is part of the
+  *support* (what a candidate is evaluated against) and fixed particles under a segment printed on it, never part
+  of the *structure* (what is measured, observed and collides as the state).
+
+After each attach the clusters settle; a segment whose cluster moved (> 0.1 mm or 0.1 mrad) is moved rigidly by
+its cluster's best-fit transform and the solid is rebuilt from its parts: the state mesh follows the clusters.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import math
+from dataclasses import dataclass, field
+
+import manifold3d as m3d
+import numpy as np
+
+from geometry_service.lib import Printability, StateMeasures, closest_point, measure_state
+from geometry_service.lib.mesh import box, from_manifold
+from simulation.sim.deformation import MATERIALS, ClusterSystem, Material, particles_in_box, particles_in_solid
+
+log = logging.getLogger(__name__)
+
+#: a cluster that moved less than this (m, rad) leaves its segment where it was printed
+MOVED_TOL = 1e-4
+SLAB_DEPTH = 0.05
+
+
+@dataclass
+class Segment:
+    """One printed segment: its solid as printed (world), the solid now (after deformation), its candidate's
+    layer frame ``(4, 4)``, size ``(3,)`` and the cluster id."""
+
+    rest: m3d.Manifold
+    now: m3d.Manifold
+    layer_frame: np.ndarray
+    size: np.ndarray
+    cluster: int
+    toolpath: object | None = None
+    displacement: float = 0.0
+    angle: float = 0.0
+
+
+@dataclass(frozen=True)
+class Block:
+    size: tuple[float, float, float]
+    frame: np.ndarray  # (4, 4)
+
+
+@dataclass
+class Structure:
+    """Blocks, segments and the deformation system; ``solid`` is the structure now (possibly empty)."""
+
+    blocks: list[Block]
+    material: Material
+    spacing: float
+    link_distance: float
+    seed_on_table: bool
+    slab: m3d.Manifold
+    system: ClusterSystem
+    segments: list[Segment] = field(default_factory=list)
+    solid: m3d.Manifold = field(default_factory=m3d.Manifold)
+
+    @classmethod
+    def start(cls, rng: np.random.Generator, cfg: object) -> Structure:
+        """Seeded initial blocks (see the module doc) for a ``PrintingConfig`` ``cfg``."""
+        c = cfg
+        lo, hi = c.initial_blocks  # type: ignore[attr-defined]
+        count = int(rng.integers(lo, hi + 1))
+        size = tuple(float(v) for v in c.block_size)  # type: ignore[attr-defined]
+        radius = 0.5 * math.hypot(size[0], size[1])
+        (fx, fy), (rx, ry) = c.field_center, c.block_region  # type: ignore[attr-defined]
+        centres: list[np.ndarray] = []
+        blocks: list[Block] = []
+        for _ in range(200 * max(1, count)):
+            if len(blocks) == count:
+                break
+            xy = np.array([fx, fy]) + rng.uniform(-0.5, 0.5, 2) * (np.array([rx, ry]) - 2 * radius).clip(0.0)
+            yaw = float(rng.uniform(-math.pi, math.pi))
+            if any(np.linalg.norm(xy - o) < 2 * radius for o in centres):
+                continue
+            frame = np.eye(4)
+            frame[:3, :3] = np.array([[math.cos(yaw), -math.sin(yaw), 0.0], [math.sin(yaw), math.cos(yaw), 0.0],
+                                      [0.0, 0.0, 1.0]])
+            frame[:3, 3] = [xy[0], xy[1], size[2] / 2]
+            centres.append(xy)
+            blocks.append(Block(size, frame))  # type: ignore[arg-type]
+        if len(blocks) < count:
+            log.warning("placed %d of %d initial blocks: the block region is too small", len(blocks), count)
+        overrides = {k: getattr(c, k) for k in ("stiffness", "damping") if getattr(c, k) is not None}
+        material = dataclasses.replace(MATERIALS[c.material], **overrides)  # type: ignore[attr-defined]
+        system = ClusterSystem(material, iterations=c.deformation_iterations)  # type: ignore[attr-defined]
+        for b in blocks:
+            system.add_fixed(particles_in_box(np.asarray(b.size), b.frame, c.particle_spacing))  # type: ignore
+        sx, sy = c.field_size  # type: ignore[attr-defined]
+        slab_frame = np.eye(4)
+        slab_frame[:3, 3] = [fx, fy, -SLAB_DEPTH / 2]
+        slab = box((sx + 0.4, sy + 0.4, SLAB_DEPTH), slab_frame)
+        out = cls(blocks, material, c.particle_spacing, c.link_distance, c.seed_on_table,  # type: ignore
+                  slab, system)
+        out.solid = out._rebuild()
+        return out
+
+    # -- geometry -----------------------------------------------------------------------------------------
+    def _rebuild(self) -> m3d.Manifold:
+        parts = [box(b.size, b.frame) for b in self.blocks] + [s.now for s in self.segments]
+        if not parts:
+            return m3d.Manifold()
+        return m3d.Manifold.batch_boolean(parts, m3d.OpType.Add) if len(parts) > 1 else parts[0]
+
+    @property
+    def empty(self) -> bool:
+        return self.solid.is_empty()
+
+    def support(self) -> m3d.Manifold:
+        """What a candidate prints on: the structure, and the table slab with ``seed_on_table``."""
+        if not self.seed_on_table:
+            return self.solid
+        return self.slab if self.empty else self.solid + self.slab
+
+    def mesh(self) -> tuple[np.ndarray, np.ndarray]:
+        """``vertices : (n, 3)``, ``faces : (m, 3)`` of the structure (empty arrays when there is none)."""
+        if self.empty:
+            return np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64)
+        return from_manifold(self.solid)
+
+    # -- printing -----------------------------------------------------------------------------------------
+    def add(self, result: Printability, toolpath: object | None) -> dict[str, float]:
+        """Unite a printable ``result``'s segment, attach its cluster, settle; the deformation figures."""
+        addition = result.addition_world()
+        assert result.printable and addition is not None
+        added = addition ^ _ABOVE_TABLE
+        if added.is_empty():
+            added = addition
+        lo, hi = np.asarray(added.bounding_box()).reshape(2, 3)
+        pts = particles_in_solid(added, self.spacing)
+        if self.seed_on_table and lo[2] <= 2e-3:  # printed on the table: fixed table particles under it
+            under = np.eye(4)
+            under[:3, 3] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -self.spacing / 2]
+            self.system.add_fixed(particles_in_box(np.array([hi[0] - lo[0], hi[1] - lo[1], self.spacing]), under,
+                                                   self.spacing))
+        cid = self.system.add_segment(pts, link_distance=self.link_distance)
+        self.segments.append(Segment(added, added, result.candidate.layer_frame.copy(),
+                                     np.asarray(result.candidate.size, float), cid, toolpath))
+        settle = self.system.settle()
+        moved = False
+        for s in self.segments:
+            d, ang = self.system.displacement(s.cluster)
+            s.displacement, s.angle = float(d), float(ang)
+            if d > MOVED_TOL or ang > MOVED_TOL:
+                t = self.system.transform(s.cluster)
+                s.now = s.rest.transform(np.asarray(t)[:3, :4])
+                moved = True
+            elif s.now is not s.rest:
+                s.now = s.rest
+                moved = True
+        self.solid = self._rebuild() if moved else (self.solid + added if not self.empty else added)
+        disp = np.array([s.displacement for s in self.segments])
+        return {"displacement_mean": float(disp.mean()), "displacement_max": float(disp.max()),
+                "displacement_angle_max": float(max(s.angle for s in self.segments)),
+                "deformation_iterations": float(settle.iterations), "deformation_rested": float(settle.rested)}
+
+    # -- measures -----------------------------------------------------------------------------------------
+    def measures(self) -> StateMeasures:
+        if self.empty:
+            return StateMeasures(0.0, (0.0, 0.0, 0.0), 0.0, 0.0, 0.0, 0.0)
+        return measure_state(self.solid, ground_z=0.0)
+
+    def distance(self, point: np.ndarray) -> float | None:
+        """TCP-to-structure distance (m; 0 inside), None when there is no structure."""
+        if self.empty:
+            return None
+        _, d, inside = closest_point(self.solid, point)
+        return 0.0 if inside else d
+
+
+def _translation(v: np.ndarray) -> np.ndarray:
+    t = np.eye(4)
+    t[:3, 3] = v
+    return t
+
+
+#: the half-space z >= 0 within the cell (a segment never reaches into the table)
+_ABOVE_TABLE = box((20.0, 20.0, 10.0), _translation(np.array([0.0, 0.0, 5.0])))

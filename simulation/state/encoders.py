@@ -1,0 +1,427 @@
+"""State encoders of case study B (3D printing): a 64^3 signed distance field in, the agent's state out.
+
+After every action the printing scene computes the SDF of the state mesh over the play volume
+(``geometry_service.lib.sdf.mesh_sdf_grid``: ``(64, 64, 64)`` float, metres, negative inside) and encodes it here,
+in the simulation worker, so that the reply carries the encoded values and not the 1 MiB grid. The paper (3.2,
+"State compression R2", Fig. 12) compares a convolutional autoencoder (CAE-144, CAE-256) with CANDECOMP/PARAFAC
+tensor decompositions (CP-1, CP-4, CP-12) and chooses CAE-144. All of them are here, plus the raw SDF:
+
+=========  ============  =======================================================================================
+name       values out    what
+=========  ============  =======================================================================================
+``raw``    64^3          the SDF itself, for users with their own encoder (wire form: float16, base64)
+``cp1``    3 x 64 x 1    CP rank 1 (the three factor matrices, normalised: see :class:`CPEncoder`); no weights
+``cp4``    3 x 64 x 4    CP rank 4 (768 values); no weights
+``cp12``   3 x 64 x 12   CP rank 12 (2304 values); no weights
+``cae144`` 144           the paper's CAE bottleneck (:mod:`simulation.state.cae`); needs trained weights
+``cae256`` 256           the same with a 256-wide bottleneck; needs trained weights
+=========  ============  =======================================================================================
+
+No trained CAE weights are shipped yet (training is a later issue): ``cae144`` / ``cae256`` without a weights file
+raise a ``ValueError`` that says so; ``raw`` and the ``cp`` encoders need none.
+
+Noise: the paper adds Gaussian noise to the state (against overfitting and to prepare the policy for inaccurate
+measurements). That is done client-side, by the agent, on the values it receives; the encoders here are
+deterministic and the worker's reply carries the clean encoding (so that replay, evaluation and execution can each
+choose their own noise).
+
+Wire form (``Encoder.to_wire`` / :func:`from_wire`): a JSON-ready dict ``{"encoder", "shape", "dtype", ...}``:
+``dtype "float32"`` with ``"values"`` (a list of floats, the exact float32 values) for the small encodings, and
+``dtype "float16"`` with ``"base64"`` (little-endian float16 bytes) for the raw grid: 64^3 float16 is 512 KiB,
+about 700 KB as base64, where a JSON float list of it is about 5.5 MB.
+
+Threads: the CP encoder is BLAS-bound; with OpenBLAS's default of one thread per core, a worker on a loaded
+machine waits on its threads (cp4 122 ms p50 at load 5 against 61 ms with one thread, bench/printing_encoders.py):
+run workers with ``OPENBLAS_NUM_THREADS=1`` (one worker per core). torch's own pool does not suffer so.
+
+Memory: torch (the CAE) and tensorly (CP) are imported only when such an encoder is made, so that a worker with
+the ``raw`` or ``cp`` encoder does not load torch (an idle worker must stay under 150 MB). Measured RSS of a fresh
+process with the geometry library, the encoder made and one grid encoded: raw 58 MB, cp4 90 MB (tensorly adds
+about 30 MB), cae144 267 MB (torch), so a worker with a CAE encoder does not meet the 150 MB target.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import logging
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from simulation.state.cae import CAE, CAEMetadata
+
+logger = logging.getLogger(__name__)
+
+#: the encoder names :func:`make_encoder` knows
+ENCODERS: tuple[str, ...] = ("raw", "cp1", "cp4", "cp12", "cae144", "cae256")
+#: the grid the paper encodes (and the only one the CAE architecture takes)
+DEFAULT_GRID_SHAPE: tuple[int, int, int] = (64, 64, 64)
+#: largest number of values :func:`from_wire` accepts (the largest SDF grid the geometry library computes)
+MAX_WIRE_VALUES = 128**3
+#: largest magnitude float16 holds; the raw wire form refuses SDF values beyond it
+FLOAT16_MAX = float(np.finfo(np.float16).max)
+
+#: CP-ALS iterations, chosen by measurement (``bench/printing_encoders.py --threads 1 --sweep``: 10 real SDFs of
+#: grown states of 5-30 segments, 64^3, float32, tol 0). Mean relative reconstruction error ||x - x_hat|| / ||x||
+#: after 1 / 2 / 5 / 10 / 20 / 100 iterations -- rank 1: 0.346 throughout (converged after one);
+#: rank 4: 0.244 / 0.161 / 0.122 / 0.116 / 0.110 / 0.106; rank 12: 0.223 / 0.076 / 0.052 / 0.047 / 0.044 / 0.040.
+#: Encode p50 for 1 / 10 / 20 / 100 iterations on the shared 2-core box at load 5 with one BLAS thread:
+#: rank 4: 37 / 68 / 108 / 552 ms; rank 12: 40 / 92 / 196 / 480 ms (about 3-4x what the same takes at load 2, where
+#: the SDF itself takes 45-50 ms). 10 iterations are within 10-17 % of the error of 100 for a sixth of the time;
+#: 20 would buy another 5 % for twice the time.
+CP_N_ITER_MAX = 10
+#: CP-ALS stops early when the relative reconstruction error changes by less than this between iterations
+#: (rank 1 converges after one or two iterations; ranks 4 and 12 still improve by > 1e-4 at iteration 10).
+CP_TOL = 1e-5
+
+
+class Encoder(ABC):
+    """An SDF state encoder: ``encode(sdf : grid_shape) -> (size,)`` float32, deterministic.
+
+    ``name`` is the name :func:`make_encoder` knows it by, ``size`` the number of values out, ``grid_shape``
+    the SDF grid it takes (``(64, 64, 64)`` for the paper's).
+    """
+
+    name: str
+    size: int
+    grid_shape: tuple[int, int, int]
+
+    @abstractmethod
+    def encode(self, sdf: np.ndarray) -> np.ndarray:
+        """``sdf : grid_shape`` (float, metres) -> ``(size,)`` float32."""
+
+    def decode(self, z: np.ndarray) -> np.ndarray:
+        """``z : (size,)`` -> an approximation of the SDF, ``grid_shape`` float32 (where the encoder can)."""
+        raise NotImplementedError(f"the {self.name!r} encoder cannot decode")
+
+    def parameters(self) -> dict[str, Any]:
+        """The settings that define the encoding (JSON-ready)."""
+        return {}
+
+    def describe(self) -> dict[str, Any]:
+        """``{"name", "size", "grid_shape", "parameters"}`` (and ``"weights_sha256"`` where there are weights)."""
+        return {"name": self.name, "size": self.size, "grid_shape": list(self.grid_shape),
+                "parameters": self.parameters()}
+
+    def to_wire(self, z: np.ndarray) -> dict[str, Any]:
+        """``z : (size,)`` -> ``{"encoder", "shape": [size], "dtype": "float32", "values": [...]}`` (JSON-ready).
+
+        The values are the exact float32 values (as Python floats); :func:`from_wire` gives them back bit for bit.
+        """
+        v = self._check_z(z)
+        return {"encoder": self.name, "shape": [self.size], "dtype": "float32", "values": v.tolist()}
+
+    def _check_sdf(self, sdf: np.ndarray) -> np.ndarray:
+        """``sdf : grid_shape`` -> the same as float32 (C order), or ValueError."""
+        a = np.asarray(sdf)
+        if a.shape != self.grid_shape:
+            raise ValueError(f"{self.name}: expected an SDF of shape {self.grid_shape}, got {a.shape}")
+        a = np.ascontiguousarray(a, dtype=np.float32)
+        if not np.isfinite(a).all():
+            raise ValueError(f"{self.name}: expected finite SDF values, got {int((~np.isfinite(a)).sum())} "
+                             "NaN or infinite")
+        return a
+
+    def _check_z(self, z: np.ndarray) -> np.ndarray:
+        """``z : (size,)`` -> the same as float32, or ValueError."""
+        a = np.asarray(z)
+        if a.shape != (self.size,):
+            raise ValueError(f"{self.name}: expected {self.size} values of shape ({self.size},), got shape "
+                             f"{a.shape}")
+        a = np.ascontiguousarray(a, dtype=np.float32)
+        if not np.isfinite(a).all():
+            raise ValueError(f"{self.name}: expected finite values, got {int((~np.isfinite(a)).sum())} "
+                             "NaN or infinite")
+        return a
+
+
+class RawEncoder(Encoder):
+    """``raw``: the SDF itself, flattened (``size = prod(grid_shape)``), for users with their own encoder.
+
+    ``encode(sdf : grid_shape) -> (size,)`` float32 (x-major, as the grid); ``decode`` reshapes. Its wire form is
+    float16 in base64 with ``"shape": grid_shape`` (a 64^3 float32 SDF is 1 MiB; float16 keeps about 3 decimal
+    digits: 0.24 mm at 0.3 m, well under the SDF's own 0.08 mm-plus-voxel accuracy at 5-10 mm voxels).
+    """
+
+    name = "raw"
+
+    def __init__(self, grid_shape: Sequence[int] = DEFAULT_GRID_SHAPE) -> None:
+        self.grid_shape = _grid_shape(grid_shape)
+        self.size = math.prod(self.grid_shape)
+
+    def encode(self, sdf: np.ndarray) -> np.ndarray:
+        """``sdf : grid_shape`` -> ``(size,)`` float32, the same values."""
+        return self._check_sdf(sdf).reshape(-1)
+
+    def decode(self, z: np.ndarray) -> np.ndarray:
+        """``z : (size,)`` -> ``grid_shape`` float32."""
+        return self._check_z(np.asarray(z).reshape(-1)).reshape(self.grid_shape)
+
+    def to_wire(self, z: np.ndarray) -> dict[str, Any]:
+        """``z : (size,)`` or ``grid_shape`` -> ``{"encoder": "raw", "shape": grid_shape, "dtype": "float16",
+        "base64": ...}`` (little-endian float16 bytes, x-major). ValueError beyond float16's range (+-65504)."""
+        v = self._check_z(np.asarray(z).reshape(-1))
+        peak = float(np.abs(v).max()) if v.size else 0.0
+        if peak > FLOAT16_MAX:
+            raise ValueError(f"raw: expected SDF values within +-{FLOAT16_MAX:g} for float16, got {peak:g}")
+        data = v.astype("<f2").tobytes()
+        return {"encoder": self.name, "shape": list(self.grid_shape), "dtype": "float16",
+                "base64": base64.b64encode(data).decode("ascii")}
+
+
+class CPEncoder(Encoder):
+    """``cp<rank>``: CANDECOMP/PARAFAC decomposition of the grid at rank ``rank`` (tensorly's ALS).
+
+    ``encode(sdf : (n0, n1, n2)) -> (size,)`` with ``size = (n0 + n1 + n2) * rank``: the three factor matrices
+    ``A : (n0, rank)``, ``B : (n1, rank)``, ``C : (n2, rank)`` concatenated, each flattened row-major, so that
+    ``sdf ~ sum_r A[:, r] o B[:, r] o C[:, r]``; for 64^3 that is 192, 768 and 2304 values for ranks 1, 4 and
+    12. ``decode`` rebuilds the grid from them.
+
+    Deterministic and bounded: the initial factors are the leading left singular vectors of the three unfoldings
+    (computed from the 64 x 64 Gram matrices: 9 ms at load 2, where tensorly's own ``init="svd"``, an SVD of each
+    64 x 4096 unfolding, took 150-180 ms; the same factors up to sign), then at most ``n_iter_max`` ALS iterations
+    with tolerance ``tol`` (see ``CP_N_ITER_MAX``).
+    CP factors are only defined up to scale (``a, b, c`` -> ``s a, t b, c / (s t)``), sign (flip two of the
+    three) and the order of the components; so the factors are normalised: every component gets the same norm
+    ``w ** (1/3)`` in all three factors (``w`` its weight), the largest-magnitude entry of ``A[:, r]`` and
+    ``B[:, r]`` is made positive (the sign goes to ``C[:, r]``), and components are sorted by decreasing weight.
+    The same grid then gives the same values, and grids close to each other give values close to each other
+    (but for components of about equal weight, which may swap).
+    """
+
+    def __init__(self, rank: int, grid_shape: Sequence[int] = DEFAULT_GRID_SHAPE, n_iter_max: int = CP_N_ITER_MAX,
+                 tol: float = CP_TOL) -> None:
+        self.grid_shape = _grid_shape(grid_shape)
+        if not isinstance(rank, int) or isinstance(rank, bool) or not 1 <= rank <= min(self.grid_shape):
+            raise ValueError(f"expected a CP rank from 1 to {min(self.grid_shape)} (the smallest grid size), "
+                             f"got {rank!r}")
+        if not isinstance(n_iter_max, int) or n_iter_max < 1:
+            raise ValueError(f"expected n_iter_max >= 1, got {n_iter_max!r}")
+        if not tol >= 0:
+            raise ValueError(f"expected tol >= 0, got {tol!r}")
+        import tensorly  # noqa: F401  (lazy: only a worker with a CP encoder pays for it)
+
+        self.rank, self.n_iter_max, self.tol = rank, n_iter_max, float(tol)
+        self.name = f"cp{rank}"
+        self.size = sum(self.grid_shape) * rank
+
+    def parameters(self) -> dict[str, Any]:
+        return {"rank": self.rank, "n_iter_max": self.n_iter_max, "tol": self.tol, "init": "gram-svd",
+                "dtype": "float32", "normalisation": "balanced norms, max-abs of A and B positive, sorted by weight"}
+
+    def encode(self, sdf: np.ndarray) -> np.ndarray:
+        """``sdf : grid_shape`` -> ``(size,)`` float32: the normalised factors ``A, B, C`` concatenated."""
+        x = self._check_sdf(sdf)
+        factors = self._decompose(x)
+        return np.concatenate([f.reshape(-1) for f in _normalise_cp(factors)]).astype(np.float32)
+
+    def decode(self, z: np.ndarray) -> np.ndarray:
+        """``z : (size,)`` -> ``grid_shape`` float32: ``sum_r A[:, r] o B[:, r] o C[:, r]``."""
+        a, b, c = self.factors(z)
+        return np.einsum("ir,jr,kr->ijk", a, b, c, optimize=True).astype(np.float32)
+
+    def factors(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``z : (size,)`` -> ``A : (n0, rank)``, ``B : (n1, rank)``, ``C : (n2, rank)``."""
+        v = self._check_z(z)
+        cuts = np.cumsum([n * self.rank for n in self.grid_shape])[:-1]
+        a, b, c = (p.reshape(n, self.rank) for p, n in zip(np.split(v, cuts), self.grid_shape, strict=True))
+        return a, b, c
+
+    def _decompose(self, x: np.ndarray) -> list[np.ndarray]:
+        """CP-ALS of ``x : (n0, n1, n2)`` float32 -> three factors ``(n_i, rank)``."""
+        import tensorly as tl
+        from tensorly.cp_tensor import CPTensor
+        from tensorly.decomposition import parafac
+
+        t0 = time.perf_counter()
+        init = CPTensor((None, _gram_svd_init(x, self.rank)))
+        with tl.backend_context("numpy"):
+            try:
+                cp = parafac(x, self.rank, n_iter_max=self.n_iter_max, init=init, tol=self.tol)
+            except np.linalg.LinAlgError:
+                # a grid of lower rank than asked (a plane, a constant) can make the ALS normal equations
+                # singular: retry with a ridge of 1e-6 of their scale (each factor column ~ ||x|| ** (1/3))
+                ridge = 1e-6 * float(np.linalg.norm(x)) ** (4.0 / 3.0)
+                logger.debug("%s: singular ALS step, retrying with l2_reg=%.3g", self.name, ridge)
+                cp = parafac(x, self.rank, n_iter_max=self.n_iter_max, init=init, tol=self.tol, l2_reg=ridge)
+        weights, factors = cp
+        out = [np.asarray(f, dtype=np.float64) * (np.asarray(weights, dtype=np.float64) if i == 0 else 1.0)
+               for i, f in enumerate(factors)]
+        logger.debug("%s: CP-ALS in %.1f ms", self.name, (time.perf_counter() - t0) * 1e3)
+        return out
+
+
+def _gram_svd_init(x: np.ndarray, rank: int) -> list[np.ndarray]:
+    """tensorly's ``init="svd"`` computed cheaply: mode ``n``'s factor is the leading ``rank`` left singular
+    vectors of the unfolding ``X_(n) : (n_n, prod others)``, from the eigenvectors of ``X_(n) X_(n)^T``
+    (``(n_n, n_n)``), sign-fixed (largest-magnitude entry positive); mode 0's scaled by the singular values.
+    Returns three ``(n_i, rank)`` float32 arrays."""
+    out = []
+    for mode in range(3):
+        m = np.moveaxis(x, mode, 0).reshape(x.shape[mode], -1).astype(np.float64)
+        w, u = np.linalg.eigh(m @ m.T)
+        order = np.argsort(w)[::-1][:rank]
+        u = u[:, order]
+        s = np.sign(u[np.argmax(np.abs(u), axis=0), np.arange(rank)])
+        u = u * np.where(s == 0, 1.0, s)
+        if mode == 0:
+            u = u * np.sqrt(np.maximum(w[order], 0.0))
+        out.append(u.astype(np.float32))
+    return out
+
+
+def _normalise_cp(factors: Sequence[np.ndarray]) -> list[np.ndarray]:
+    """Canonical form of CP factors ``[(n_i, rank)] * 3``: balanced norms, signs fixed, sorted by weight."""
+    a, b, c = (np.array(f, dtype=np.float64) for f in factors)
+    norms = np.stack([np.linalg.norm(f, axis=0) for f in (a, b, c)])  # (3, rank)
+    weight = norms.prod(axis=0)
+    safe = np.where(norms > 0, norms, 1.0)
+    a, b, c = a / safe[0], b / safe[1], c / safe[2]
+    rank = a.shape[1]
+    for f in (a, b):
+        s = np.sign(f[np.argmax(np.abs(f), axis=0), np.arange(rank)])
+        s = np.where(s == 0, 1.0, s)
+        f *= s
+        c *= s
+    order = np.argsort(-weight, kind="stable")
+    scale = np.cbrt(weight[order])
+    return [f[:, order] * scale for f in (a, b, c)]
+
+
+class CAEEncoder(Encoder):
+    """``cae<latent>``: the paper's convolutional autoencoder (:class:`simulation.state.cae.CAE`), ``latent`` 144
+    or 256 values out, from a trained weights file (see :func:`simulation.state.cae.save_weights`).
+
+    Loading checks the file's sha256 of the weights, that it holds a model of this latent size, and that it was
+    trained on this grid (``grid_shape``, and ``grid_bounds`` when given: pass the scene's play volume).
+    ``encode(sdf : (64, 64, 64)) -> (latent,)``, ``decode(z : (latent,)) -> (64, 64, 64)``, both in eval mode
+    (batch norm from its running statistics) without gradients.
+    """
+
+    def __init__(self, latent: int, grid_shape: Sequence[int] = DEFAULT_GRID_SHAPE,
+                 weights: Path | str | None = None,
+                 grid_bounds: Sequence[Sequence[float]] | np.ndarray | None = None) -> None:
+        self.name = f"cae{latent}"
+        self.grid_shape = _grid_shape(grid_shape)
+        if weights is None:
+            raise ValueError(
+                f"{self.name}: no trained weights are shipped yet (training the CAE is a later issue), so this "
+                "encoder needs weights=<path> to a weights file: train simulation.state.cae.CAE on SDFs of this "
+                "grid and save it with simulation.state.cae.save_weights (a state dict with its grid, latent size, "
+                "data recipe, seed, metrics and sha256). The 'raw' and 'cp4' encoders (also 'cp1', 'cp12') work "
+                "without weights.")
+        from simulation.state import cae  # lazy: torch is loaded only by a worker with a CAE encoder
+
+        self.weights = Path(weights)
+        model, meta = cae.load_weights(self.weights, latent=latent, grid_shape=self.grid_shape,
+                                       grid_bounds=grid_bounds)
+        self._model: CAE = model
+        self.metadata: CAEMetadata = meta
+        self.latent = self.size = latent
+        logger.info("%s: loaded %s (sha256 %s, %s)", self.name, self.weights, meta.weights_sha256[:12],
+                    meta.data_recipe)
+
+    def parameters(self) -> dict[str, Any]:
+        return {"latent": self.latent, "channels": list(self.metadata.channels),
+                "parameters": self._model.count_parameters(), "weights": str(self.weights),
+                "grid_bounds": self.metadata.grid_bounds, "data_recipe": self.metadata.data_recipe,
+                "seed": self.metadata.seed, "metrics": self.metadata.metrics}
+
+    def describe(self) -> dict[str, Any]:
+        return {**super().describe(), "weights_sha256": self.metadata.weights_sha256}
+
+    def encode(self, sdf: np.ndarray) -> np.ndarray:
+        """``sdf : (64, 64, 64)`` -> ``(latent,)`` float32."""
+        return self._model.encode_grid(self._check_sdf(sdf))
+
+    def decode(self, z: np.ndarray) -> np.ndarray:
+        """``z : (latent,)`` -> ``(64, 64, 64)`` float32."""
+        return self._model.decode_latent(self._check_z(z))
+
+
+def make_encoder(name: str, grid_shape: Sequence[int] = DEFAULT_GRID_SHAPE, weights: Path | str | None = None, *,
+                 grid_bounds: Sequence[Sequence[float]] | np.ndarray | None = None) -> Encoder:
+    """The encoder called ``name`` (one of :data:`ENCODERS`) for SDFs of ``grid_shape``.
+
+    ``weights`` is the trained weights file of a ``cae`` encoder (ignored by the others, with a warning);
+    ``grid_bounds : (2, 3)`` the scene's grid bounds, which a ``cae`` encoder checks against its training grid.
+    ValueError for an unknown name (listing the choices) and for bad arguments.
+    """
+    if name not in ENCODERS:
+        raise ValueError(f"expected an encoder name out of {list(ENCODERS)}, got {name!r}")
+    if weights is not None and not name.startswith("cae"):
+        logger.warning("encoder %r takes no weights: ignoring %s", name, weights)
+    if name == "raw":
+        return RawEncoder(grid_shape)
+    if name.startswith("cp"):
+        return CPEncoder(int(name[2:]), grid_shape)
+    return CAEEncoder(int(name[3:]), grid_shape, weights, grid_bounds=grid_bounds)
+
+
+def from_wire(d: Mapping[str, Any], shape: Sequence[int] | None = None, encoder: str | None = None) -> np.ndarray:
+    """An encoding back from its wire form (either form: ``float32`` values or ``float16`` base64) -> float32
+    array of the wire's ``shape`` (``(size,)`` for the small encoders, ``grid_shape`` for ``raw``).
+
+    ``shape`` and ``encoder``, when given, must match the wire's. ValueError (expected vs got) for anything else:
+    a missing or wrong field, an unknown dtype, a bad shape, bad base64, a wrong number of values or bytes, values
+    that are not finite numbers.
+    """
+    if not isinstance(d, Mapping):
+        raise ValueError(f"expected a dict with 'encoder', 'shape', 'dtype' and the values, got {type(d).__name__}")
+    name = d.get("encoder")
+    if not isinstance(name, str):
+        raise ValueError(f"expected 'encoder' as a string, got {name!r}")
+    if encoder is not None and name != encoder:
+        raise ValueError(f"expected encoder {encoder!r}, got {name!r}")
+    raw_shape = d.get("shape")
+    if (not isinstance(raw_shape, list | tuple) or not raw_shape
+            or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 1 for n in raw_shape)):
+        raise ValueError(f"expected 'shape' as a list of positive integers, got {raw_shape!r}")
+    got_shape = tuple(raw_shape)
+    if shape is not None and got_shape != tuple(shape):
+        raise ValueError(f"expected shape {list(shape)}, got {list(got_shape)}")
+    n = math.prod(got_shape)
+    if n > MAX_WIRE_VALUES:
+        raise ValueError(f"expected at most {MAX_WIRE_VALUES} values, got shape {list(got_shape)} ({n} values)")
+    dtype = d.get("dtype")
+    if dtype == "float16":
+        text = d.get("base64")
+        if not isinstance(text, str):
+            raise ValueError(f"expected 'base64' as a string for dtype float16, got {type(text).__name__}")
+        try:
+            data = base64.b64decode(text, validate=True)
+        except (binascii.Error, ValueError) as exc:
+            raise ValueError(f"expected valid base64 for dtype float16, got an invalid string ({exc})") from None
+        if len(data) != 2 * n:
+            raise ValueError(f"expected {2 * n} bytes ({n} float16 values of shape {list(got_shape)}), "
+                             f"got {len(data)}")
+        out = np.frombuffer(data, dtype="<f2").astype(np.float32)
+    elif dtype == "float32":
+        values = d.get("values")
+        if not isinstance(values, list):
+            raise ValueError(f"expected 'values' as a list for dtype float32, got {type(values).__name__}")
+        if len(values) != n:
+            raise ValueError(f"expected {n} values (shape {list(got_shape)}), got {len(values)}")
+        if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
+            bad = next(v for v in values if not isinstance(v, int | float) or isinstance(v, bool))
+            raise ValueError(f"expected numbers in 'values', got {bad!r}")
+        out = np.asarray(values, dtype=np.float64).astype(np.float32)
+    else:
+        raise ValueError(f"expected dtype 'float16' or 'float32', got {dtype!r}")
+    if not np.isfinite(out).all():
+        raise ValueError(f"expected finite values, got {int((~np.isfinite(out)).sum())} NaN or infinite")
+    return out.reshape(got_shape)
+
+
+def _grid_shape(shape: Sequence[int]) -> tuple[int, int, int]:
+    s = tuple(shape)
+    if len(s) != 3 or not all(isinstance(n, int | np.integer) and not isinstance(n, bool) and n >= 2 for n in s):
+        raise ValueError(f"expected a grid shape of 3 sizes >= 2, got {list(s)}")
+    return int(s[0]), int(s[1]), int(s[2])

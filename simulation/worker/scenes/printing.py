@@ -1,0 +1,344 @@
+"""``printing``: case study B -- a UR10 with a print head prints cuboid segments onto a growing structure.
+
+One ``act`` answers one action (7 values in [-1, 1], see :mod:`simulation.sim.printing_cell` for the ``joints``
+and ``pose`` modes; values outside are clipped and ``clipped`` says so). In order:
+
+1. P1: the pose's collision class by mesh intersection, first hit of ``self`` / ``table`` / ``walls_ceiling`` /
+   ``state`` (the structure is a triangle mesh obstacle); a collision ends the action.
+2. P2: a joint-space path from home (BiTRRT by default; the straight segment when it is free); none:
+   ``reachable`` False. In pose mode an IK without a solution within the limits is unreachable too (``ik``).
+3. Printability of the candidate (a ``segment_size`` cuboid centred at the TCP, turned by the 7th value) on the
+   support (:mod:`geometry_service.lib.printability`), the missing-corner segment, its tool path
+   (:mod:`geometry_service.lib.toolpath`; printable without a path: ``toolpath_failed``, nothing prints).
+4. Union into the structure, deformation (:mod:`simulation.sim.structure`, :mod:`simulation.sim.deformation`).
+5. Measures (height and covered area before/after and their gains, displacements, TCP-state distance, tilt,
+   highest point), the SDF of the structure over the play volume and its encoding (``encoder``).
+
+The reply carries every stage's time in ``time_s``. Reward is the client's business (``agent.rewards_printing``).
+The scene runs in-process too: ``PrintingScene(PrintingConfig(), session_dir)``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from geometry_service.lib import Candidate, Grid, PrintParams, evaluate, mesh_sdf_grid, plan
+from geometry_service.lib.candidate import tilt_of
+from services.errors import InvalidInput
+from simulation.planning.home import plan_from_home
+from simulation.sim.printing_cell import PrintCell
+from simulation.sim.render import Camera, render_rgb, save_png
+from simulation.sim.structure import Structure
+from simulation.worker.scenes.base import NoArgs, Scene, SceneConfig, command
+from simulation.worker.scenes.printing_spec import (  # re-exported: the models live in the spec
+    SPEC,
+    ActArgs,
+    ExportArgs,
+    PoseArgs,
+    PrintingConfig,
+    ResetArgs,
+    ScreenshotArgs,
+    ToolpathArgs,
+)
+
+log = logging.getLogger(__name__)
+
+__all__ = ["ActArgs", "ExportArgs", "PoseArgs", "PrintingConfig", "PrintingScene", "ResetArgs", "ScreenshotArgs",
+           "ToolpathArgs"]
+
+
+class PrintingScene(Scene):
+    spec = SPEC
+
+    def __init__(self, config: SceneConfig, session_dir: Path) -> None:
+        super().__init__(config, Path(session_dir))
+        assert isinstance(config, PrintingConfig)
+        self.cfg = config
+        self.params = PrintParams()
+        self.pcell = PrintCell(config)
+        (fx, fy), (sx, sy) = config.field_center, config.field_size
+        self.grid = Grid([[fx - sx / 2, fy - sy / 2, -0.02], [fx + sx / 2, fy + sy / 2, config.volume_height]],
+                         config.sdf_shape)
+        self.encoder: Any = None
+        if config.encoder != "none":  # torch and tensorly load only with an encoder that needs them
+            from simulation.state.encoders import make_encoder
+
+            weights = None if config.encoder_weights is None else Path(config.encoder_weights)
+            self.encoder = make_encoder(config.encoder, config.sdf_shape, weights, grid_bounds=self.grid.bounds)
+        self.seed = 0
+        self.actions = 0
+        self.shots = 0
+        self.structure = Structure.start(np.random.default_rng(0), config)
+        self._before: dict[str, Any] = {}
+        self._obs: dict[str, Any] | None = None
+        self._last_q = np.asarray(self.pcell.spec.home)
+        self._rendered = False
+        # an act before the first reset acts on the seed-0 start, measured and observed like any other
+        self.pcell.set_state_mesh(*self.structure.mesh())
+        self._measure()
+        self._observe()
+
+    # ------------------------------------------------------------------ commands (their docs: the spec)
+    @command(ResetArgs)
+    def reset(self, args: ResetArgs) -> dict[str, Any]:
+        self.seed = args.seed if args.seed is not None else int(np.random.default_rng().integers(2**31))
+        self.actions = 0
+        self.structure = Structure.start(np.random.default_rng(self.seed), self.cfg)
+        self.pcell.set_state_mesh(*self.structure.mesh())
+        self._last_q = np.asarray(self.pcell.spec.home)
+        out = self._measure()
+        out["observation"] = self._observe()
+        out["blocks"] = [{"size": list(b.size), "position": b.frame[:3, 3].tolist(),
+                          "yaw": math.atan2(b.frame[1, 0], b.frame[0, 0])} for b in self.structure.blocks]
+        return out
+
+    @command(ActArgs)
+    def act(self, args: ActArgs) -> dict[str, Any]:
+        if len(self.structure.segments) >= self.cfg.max_segments:
+            raise InvalidInput(f"expected at most {self.cfg.max_segments} segments (max_segments) before a reset, "
+                               f"got {len(self.structure.segments)} and one more action")
+        t = [time.perf_counter()]
+        raw = np.asarray(args.action, dtype=np.float64)
+        a = np.clip(raw, -1.0, 1.0)
+        self.actions += 1
+        pose = self.pcell.resolve(a)
+        t.append(time.perf_counter())
+        before = self._before
+        tcp_pos, tcp_quat = pose.position, pose.quaternion
+        info: dict[str, Any] = {
+            "action": a.tolist(), "clipped": bool(np.any(a != raw)), "ik": pose.joints is not None,
+            "joints": None if pose.joints is None else pose.joints.tolist(),
+            "tcp_pose": {"position": tcp_pos.tolist(), "quaternion": tcp_quat.tolist()},
+            "tcp_tilt": tilt_of(tcp_quat), "rotation": pose.rotation,
+            "collision": "none", "collision_hits": [], "reachable": False, "plan": {"solved": False},
+            "printable": False, "printability_ratio": 0.0, "printability_reason": "not_evaluated",
+            "toolpath_failed": False, "toolpath": None, "segment_volume": 0.0,
+            "segment_size": list(self.cfg.segment_size),
+            "tcp_state_distance": self.structure.distance(tcp_pos),
+        }
+        stages = dict.fromkeys(("ik", "check", "planning", "printability", "toolpath", "union", "measure", "sdf",
+                                "encode"), 0.0)
+        stages["ik"] = t[1] - t[0]
+        if pose.joints is not None:
+            self._last_q = pose.joints
+            t0 = time.perf_counter()
+            check = self.pcell.check(pose.joints)
+            info["collision"], info["collision_hits"] = check.cls, list(check.hits)
+            stages["check"] = time.perf_counter() - t0
+            if check.free:
+                t0 = time.perf_counter()
+                info["plan"] = self._plan(pose.joints)
+                info["reachable"] = bool(info["plan"]["solved"])
+                stages["planning"] = time.perf_counter() - t0
+        printed = False
+        if info["reachable"]:
+            printed = self._print(pose, info, stages, args.waypoints)
+        t0 = time.perf_counter()
+        after = self._measure() if printed else dict(before)
+        stages["measure"] = time.perf_counter() - t0
+        if printed:
+            self.pcell.set_state_mesh(*self.structure.mesh())
+            info["observation"] = self._observe(stages)
+        else:
+            info["observation"] = self._obs
+            info.update({k: before.get(k, 0.0) for k in ("displacement_mean", "displacement_max",
+                                                         "displacement_angle_max")})
+        for key in ("height", "covered_area"):
+            info[f"{key}_before"] = before[f"{key}_after"]
+            info[f"{key}_gain"] = after[f"{key}_after"] - before[f"{key}_after"]
+        info.update(after)
+        stages["total"] = time.perf_counter() - t[0]
+        info["time_s"] = stages
+        if self.cfg.screenshots:
+            info["screenshot"] = self._screenshot(*self.cfg.screenshot_size, f"act_{self.actions:05d}")
+        return info
+
+    @command(PoseArgs)
+    def collision_check(self, args: PoseArgs) -> dict[str, Any]:
+        pose = self.pcell.resolve(np.clip(np.asarray(args.action), -1, 1))
+        if pose.joints is None:
+            return {"ik": False, "collision": None, "collision_hits": [], "joints": None}
+        res = self.pcell.check(pose.joints)
+        return {"ik": True, "collision": res.cls, "collision_hits": list(res.hits), "joints": pose.joints.tolist()}
+
+    @command(PoseArgs)
+    def plan(self, args: PoseArgs) -> dict[str, Any]:
+        pose = self.pcell.resolve(np.clip(np.asarray(args.action), -1, 1))
+        if pose.joints is None:
+            return {"ik": False, "collision": None, "solved": False, "path": []}
+        res = self.pcell.check(pose.joints)
+        if not res.free:
+            return {"ik": True, "collision": res.cls, "solved": False, "path": []}
+        out = self._plan(pose.joints, keep_path=True)
+        out.update(ik=True, collision="none")
+        return out
+
+    @command(NoArgs)
+    def state(self, args: NoArgs) -> dict[str, Any]:
+        out = dict(self._before)
+        s = self.structure
+        out["blocks"] = [{"size": list(b.size), "frame": b.frame.tolist()} for b in s.blocks]
+        out["segments"] = [{"layer_frame": g.layer_frame.tolist(), "size": g.size.tolist(),
+                            "displacement": g.displacement, "angle": g.angle,
+                            "volume": float(g.now.volume())} for g in s.segments]
+        out["play_volume"] = self.grid.bounds.tolist()
+        out["home"] = list(self.pcell.spec.home)
+        out["encoder"] = None if self.encoder is None else self.encoder.describe()
+        return out
+
+    @command(NoArgs)
+    def state_mesh(self, args: NoArgs) -> dict[str, Any]:
+        v, f = self.structure.mesh()
+        return {"vertices": v.tolist(), "faces": f.tolist()}
+
+    @command(ToolpathArgs)
+    def toolpath(self, args: ToolpathArgs) -> dict[str, Any]:
+        segs = self.structure.segments
+        if not -len(segs) <= args.index < len(segs):
+            raise InvalidInput(f"expected a segment index within [{-len(segs)}, {len(segs) - 1}], got {args.index}")
+        out = _toolpath_dict(segs[args.index].toolpath, waypoints=True)
+        assert out is not None  # every printed segment has its path
+        return out
+
+    @command(NoArgs)
+    def sdf(self, args: NoArgs) -> dict[str, Any]:
+        import base64
+
+        grid = self._sdf().astype("<f2")
+        return {"shape": list(grid.shape), "dtype": "float16", "bounds": self.grid.bounds.tolist(),
+                "base64": base64.b64encode(grid.tobytes()).decode()}
+
+    @command(ExportArgs)
+    def export(self, args: ExportArgs) -> dict[str, Any]:
+        from geometry_service.lib.export import PathData, export
+
+        mesh = None if self.structure.empty else self.structure.mesh()
+        path = None
+        paths = [g.toolpath for g in self.structure.segments if g.toolpath is not None] if args.toolpaths else []
+        if paths:
+            path = PathData(np.vstack([tp.positions for tp in paths]),  # type: ignore[attr-defined]
+                            np.concatenate([tp.extrude for tp in paths]),  # type: ignore[attr-defined]
+                            np.concatenate([tp.layer for tp in paths]),  # type: ignore[attr-defined]
+                            paths[-1].quaternion)  # type: ignore[attr-defined]
+        if mesh is None and path is None:
+            raise InvalidInput("expected a structure or a tool path to export, got an empty play field")
+        data, media = export(args.format, mesh, path)
+        self.shots += 1
+        name = f"state_{self.shots:05d}.{args.format}"
+        self.session_dir.mkdir(parents=True, exist_ok=True)
+        (self.session_dir / name).write_bytes(data)
+        return {"file": name, "bytes": len(data), "media_type": media}
+
+    @command(ScreenshotArgs)
+    def screenshot(self, args: ScreenshotArgs) -> dict[str, Any]:
+        self.shots += 1
+        name = self._screenshot(args.width, args.height, f"shot_{self.shots:05d}", at_home=args.arm == "home")
+        return {"file": name, "width": args.width, "height": args.height}
+
+    # ------------------------------------------------------------------ steps
+    def _plan(self, q: np.ndarray, *, keep_path: bool = False) -> dict[str, Any]:
+        s = self.pcell.spec
+        return plan_from_home(self.cfg, np.asarray(s.home), q, s.planning_lower, s.planning_upper,
+                              self.pcell.cell.is_valid, self.seed * 1_000_003 + self.actions, keep_path=keep_path)
+
+    def _print(self, pose: Any, info: dict[str, Any], stages: dict[str, float], waypoints: bool) -> bool:
+        """Printability, tool path, union and deformation of a reachable pose; True when a segment printed."""
+        t0 = time.perf_counter()
+        cand = Candidate.at(pose.position, pose.quaternion, pose.rotation, self.cfg.segment_size)
+        result = evaluate(self.structure.support(), cand, self.params)
+        info["printable"], info["printability_ratio"] = result.printable, result.ratio
+        info["printability_reason"] = result.reason
+        stages["printability"] = time.perf_counter() - t0
+        if not result.printable:
+            return False
+        t0 = time.perf_counter()
+        try:
+            path = plan(result, self.params)
+        except InvalidInput as exc:
+            log.info("printable candidate without a tool path: %s", exc)
+            info["printable"], info["toolpath_failed"] = False, True
+            stages["toolpath"] = time.perf_counter() - t0
+            return False
+        info["toolpath"] = _toolpath_dict(path, waypoints)
+        info["segment_volume"] = result.segment_volume
+        stages["toolpath"] = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        info.update(self.structure.add(result, path))
+        stages["union"] = time.perf_counter() - t0
+        return True
+
+    def _measure(self) -> dict[str, Any]:
+        m = self.structure.measures()
+        out = {"height_after": m.height, "covered_area_after": m.covered_area, "highest_point": list(m.highest_point),
+               "segment_count": len(self.structure.segments), "volume": m.volume,
+               "block_count": len(self.structure.blocks)}
+        segs = self.structure.segments
+        disp = [g.displacement for g in segs] or [0.0]
+        out.update(displacement_mean=float(np.mean(disp)), displacement_max=float(np.max(disp)),
+                   displacement_angle_max=float(max([g.angle for g in segs] or [0.0])))
+        self._before = out
+        return dict(out)
+
+    def _sdf(self) -> np.ndarray:
+        if self.structure.empty:
+            diag = float(np.linalg.norm(self.grid.bounds[1] - self.grid.bounds[0]))
+            return np.full(self.grid.shape, diag, dtype=np.float32)
+        return mesh_sdf_grid(*self.structure.mesh(), self.grid).astype(np.float32)
+
+    def _observe(self, stages: dict[str, float] | None = None) -> dict[str, Any] | None:
+        if self.encoder is None:
+            self._obs = None
+            return None
+        t0 = time.perf_counter()
+        grid = self._sdf()
+        t1 = time.perf_counter()
+        self._obs = self.encoder.to_wire(self.encoder.encode(grid))
+        if stages is not None:
+            stages["sdf"], stages["encode"] = t1 - t0, time.perf_counter() - t1
+        return self._obs
+
+    def _screenshot(self, width: int, height: int, stem: str, at_home: bool = False) -> str:
+        c = self.pcell.cell
+        if not self._rendered:  # the collision-only table gets a visual twin once, 2 mm below the structure's base
+            s = self.pcell.spec
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=[s.table_size[0] / 2, s.table_size[1] / 2, 0.01],
+                                      rgbaColor=(0.8, 0.8, 0.78, 1), physicsClientId=c.client)
+            p.createMultiBody(0.0, -1, vis, [s.table_center[0], s.table_center[1], -0.012], physicsClientId=c.client)
+            self._rendered = True
+        c.set_joints(np.asarray(self.pcell.spec.home) if at_home else self._last_q)
+        (fx, fy) = self.cfg.field_center
+        cam = Camera(eye=(fx - 0.95, fy - 0.85, 0.8), target=(fx, fy, 0.12))
+        path = save_png(render_rgb(c.client, cam, width, height), self.session_dir / f"{stem}.png")
+        return path.name
+
+    def check_health(self) -> str | None:
+        if not self.structure.empty:
+            lo, hi = np.asarray(self.structure.solid.bounding_box()).reshape(2, 3)
+            if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+                return "the structure's bounds are not finite"
+            if lo[2] < -0.1 or hi[2] > 3.0:
+                return f"the structure left the cell: z from {lo[2]:.3f} to {hi[2]:.3f} m"
+        return None
+
+    def close(self) -> None:
+        self.pcell.close()
+
+
+def _toolpath_dict(path: Any, waypoints: bool) -> dict[str, Any] | None:
+    if path is None:
+        return None
+    out = {"waypoints": len(path.positions), "length_m": float(path.path_length), "layers": int(path.layer_count),
+           "print_time_s": float(path.print_time), "extrude_length_m": float(path.extrude_length)}
+    if waypoints:
+        out["positions"] = path.positions.tolist()
+        out["extrude"] = path.extrude.tolist()
+        out["layer"] = path.layer.tolist()
+        out["quaternion"] = np.asarray(path.quaternion).tolist()
+    return out
