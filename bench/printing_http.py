@@ -52,7 +52,10 @@ def columns(b: HttpBackend, cfg: PrintingConfig, n: int, seed: int) -> tuple[lis
             x, y, _ = block["position"]
             top = block["size"][2]
             for _ in range(8):
-                a = action_at(cfg, x, y, top + cfg.segment_size[2] / 2 - 0.01)
+                try:
+                    a = action_at(cfg, x, y, top + cfg.segment_size[2] / 2 - 0.01)
+                except ValueError:  # the column grew out of the action's range
+                    break
                 t0 = time.perf_counter()
                 info = b.call("act", {"action": a})
                 dt = time.perf_counter() - t0

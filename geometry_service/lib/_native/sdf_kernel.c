@@ -62,15 +62,16 @@ void sdf_band(const double *tri, long ntri, const double *origin, const double *
     (void)nx;
 }
 
-/* sph: per triangle centroid (3) and the radius of the sphere about it holding the triangle (1) */
+/* sph: per triangle centroid (3) and the radius of the sphere about it holding the triangle (1); best is
+ * sqrt(best_d2[idx]) of the voxel when its sweep step began (a stale, larger value only lets more through) */
 static inline void check(const double *tri, const double *sph, const double *p, long idx, long nidx,
-                         double *best_d2, long *best_tri) {
+                         double *best_d2, long *best_tri, double best) {
     long t = best_tri[nidx];
     if (t < 0 || t == best_tri[idx]) return;
     const double *s = sph + 4 * t;
     double dx = p[0] - s[0], dy = p[1] - s[1], dz = p[2] - s[2];
-    double lower = sqrt(dx * dx + dy * dy + dz * dz) - s[3];
-    if (lower > 0 && lower * lower >= best_d2[idx]) return; /* cannot beat the current best */
+    double reach = best + s[3];
+    if (dx * dx + dy * dy + dz * dz >= reach * reach) return; /* the triangle's sphere lies beyond the best */
     double d2 = tri_d2(p, tri + 9 * t);
     if (d2 < best_d2[idx]) { best_d2[idx] = d2; best_tri[idx] = t; }
 }
@@ -88,15 +89,22 @@ void sdf_sweep(const double *tri, const double *sph, const double *origin, const
                     for (long k = k0; k >= 0 && k < nz; k += dk) {
                         long idx = (i * ny + j) * nz + k;
                         if (best_d2[idx] <= final_d2) continue; /* exact from the band */
+                        long a = ((i - di) * ny + j) * nz + k, b = (i * ny + (j - dj)) * nz + k;
+                        long c = (i * ny + j) * nz + (k - dk);
+                        long t0 = best_tri[idx];
+                        /* all causal neighbours hold this voxel's triangle: nothing to offer (the common case) */
+                        if (!diagonals && best_tri[a] == t0 && best_tri[b] == t0 && best_tri[c] == t0) continue;
+                        double best = isinf(best_d2[idx]) ? INFINITY : sqrt(best_d2[idx]);
                         double p[3] = {origin[0] + i * h[0], origin[1] + j * h[1], origin[2] + k * h[2]};
-                        check(tri, sph, p, idx, ((i - di) * ny + j) * nz + k, best_d2, best_tri);
-                        check(tri, sph, p, idx, (i * ny + (j - dj)) * nz + k, best_d2, best_tri);
-                        check(tri, sph, p, idx, (i * ny + j) * nz + (k - dk), best_d2, best_tri);
+                        check(tri, sph, p, idx, a, best_d2, best_tri, best);
+                        check(tri, sph, p, idx, b, best_d2, best_tri, best);
+                        check(tri, sph, p, idx, c, best_d2, best_tri, best);
                         if (diagonals) {
-                            check(tri, sph, p, idx, ((i - di) * ny + (j - dj)) * nz + k, best_d2, best_tri);
-                            check(tri, sph, p, idx, ((i - di) * ny + j) * nz + (k - dk), best_d2, best_tri);
-                            check(tri, sph, p, idx, (i * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri);
-                            check(tri, sph, p, idx, ((i - di) * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri);
+                            check(tri, sph, p, idx, ((i - di) * ny + (j - dj)) * nz + k, best_d2, best_tri, best);
+                            check(tri, sph, p, idx, ((i - di) * ny + j) * nz + (k - dk), best_d2, best_tri, best);
+                            check(tri, sph, p, idx, (i * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri, best);
+                            check(tri, sph, p, idx, ((i - di) * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri,
+                                  best);
                         }
                     }
         }
