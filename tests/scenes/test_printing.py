@@ -203,3 +203,11 @@ def test_max_segments_refuses_more(tmp_path: Path) -> None:
     with pytest.raises(InvalidInput, match="max_segments"):
         s.act(ActArgs(action=[0.0] * 7))
     s.close()
+
+
+def test_an_act_before_the_first_reset_acts_on_the_seed_zero_start(tmp_path: Path) -> None:
+    s = make(tmp_path, encoder="cp1")
+    info = s.act(ActArgs(action=[0.0] * 7))
+    s.close()
+    assert info["height_before"] > 0 and info["observation"]["encoder"] == "cp1"
+    assert len(info["observation"]["values"]) == 192
