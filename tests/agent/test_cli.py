@@ -76,8 +76,10 @@ def test_ctrl_c_keeps_the_run_and_a_resume_trains_no_play_twice(tmp_path: Path) 
     run = tmp_path / "run"
     cmd = [sys.executable, "-m", "agent.cli", "--log-level", "WARNING", "train", "--local", "--plays", "40",
            "--run-dir", str(run), "--checkpoint-every", "100"]
+    # started with SIGINT ignored, as a shell without job control starts `deepbuilder train &`: it still checkpoints
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     deadline = time.monotonic() + 120
     while not (run / "plays.csv").exists() or len(_plays(run)) < 3:
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
