@@ -70,6 +70,7 @@ class Structure:
     system: ClusterSystem
     segments: list[Segment] = field(default_factory=list)
     solid: m3d.Manifold = field(default_factory=m3d.Manifold)
+    _support: tuple[m3d.Manifold, m3d.Manifold] | None = None
 
     @classmethod
     def start(cls, rng: np.random.Generator, cfg: object) -> Structure:
@@ -123,10 +124,16 @@ class Structure:
         return self.solid.is_empty()
 
     def support(self) -> m3d.Manifold:
-        """What a candidate prints on: the structure, and the table slab with ``seed_on_table``."""
+        """What a candidate prints on: the structure, and the table slab with ``seed_on_table`` (the union is kept
+        while the structure stays the same object: acts that print nothing reuse it, and manifold3d its collider)."""
         if not self.seed_on_table:
             return self.solid
-        return self.slab if self.empty else self.solid + self.slab
+        cached = self._support
+        if cached is not None and cached[0] is self.solid:
+            return cached[1]
+        out = self.slab if self.empty else self.solid + self.slab
+        self._support = (self.solid, out)
+        return out
 
     def mesh(self) -> tuple[np.ndarray, np.ndarray]:
         """``vertices : (n, 3)``, ``faces : (m, 3)`` of the structure (empty arrays when there is none)."""

@@ -106,6 +106,8 @@ class Recipe:
     version: str = RECIPE_VERSION
 
     def __post_init__(self) -> None:
+        # the JSON form (tuples as lists), so that a recipe read back from a manifest compares equal
+        object.__setattr__(self, "config", json.loads(json.dumps(dict(self.config))))
         if not 0 <= self.min_segments <= self.max_segments <= 500:
             raise ValueError(f"expected 0 <= min_segments <= max_segments <= 500, got {self.min_segments}, "
                              f"{self.max_segments}")
@@ -553,10 +555,11 @@ class CAEDataset:
             self._maps[k] = np.load(self.root / self.shards[k]["file"], mmap_mode="r")
         return np.asarray(self._maps[k][i - self._starts[k]], dtype=np.float32)
 
-    def noisy(self, i: int) -> np.ndarray:
-        """State ``i``'s training input: the clean SDF plus this epoch's noise, ``grid_shape`` float32."""
-        rng = np.random.default_rng([self.noise_seed, self.epoch, i])
-        return add_noise(self.clean(i), rng, self.noise_std)
+    def noisy(self, i: int, clean: np.ndarray | None = None) -> np.ndarray:
+        """State ``i``'s training input: the clean SDF (``clean``, read when not given) plus this epoch's noise,
+        ``grid_shape`` float32."""
+        rng = np.random.default_rng([self.noise_seed, self.epoch, int(i)])
+        return add_noise(self.clean(i) if clean is None else clean, rng, self.noise_std)
 
     def record(self, i: int) -> dict[str, Any]:
         """State ``i``'s record (blocks, segments, augmentation) from the manifest."""
@@ -566,8 +569,7 @@ class CAEDataset:
         import torch
 
         clean = self.clean(int(i))
-        noisy = add_noise(clean, np.random.default_rng([self.noise_seed, self.epoch, int(i)]), self.noise_std)
-        return torch.from_numpy(noisy)[None], torch.from_numpy(clean)[None]
+        return torch.from_numpy(self.noisy(int(i), clean))[None], torch.from_numpy(clean)[None]
 
     def batch(self, indices: Sequence[int]) -> tuple[torch.Tensor, torch.Tensor]:
         """``(input, target)``, each ``(len(indices), 1, *grid_shape)`` float32."""
