@@ -436,6 +436,53 @@ def _cae_parser(sub: Any) -> None:
     n.set_defaults(fn=encode)
 
 
+def _execute_parser(sub: Any) -> None:
+    """``deepbuilder execute``: a trained policy (or random actions) builds on a robot backend (agent.execute)."""
+    from agent.execute import ROBOT_BACKENDS
+
+    def cmd_execute(args: argparse.Namespace) -> int:
+        from agent.execute import ExecuteOptions, execute
+
+        if args.run_dir is None and not args.random:
+            raise SystemExit("expected a run folder to execute (or --random)")
+        token = args.token or os.environ.get("DEEPBUILDER_TOKEN")
+        if args.backend != "sim" and not token:
+            raise SystemExit(f"expected DEEPBUILDER_TOKEN (or --token) for the {args.backend} backend: it moves a "
+                             "machine")
+        opts = ExecuteOptions(run_dir=None if args.random else args.run_dir, case=args.case, episodes=args.episodes,
+                              actions=args.actions, dry_run=args.dry_run, confirm=args.confirm, speed=args.speed,
+                              out=args.out, images=args.images, seed=args.seed, backend=args.backend,
+                              config=json.loads(args.config), realtime=args.realtime)
+        return execute(opts)
+
+    x = sub.add_parser("execute", help="run a policy on a robot: plan, check, confirm, move, sense (sim backend)",
+                       formatter_class=Formatter,
+                       description="Per action: P1 and P2 as in training, safety checks of every way point, the "
+                       "motion on the robot backend (case a: pick, path, release, home; case b: path, print along "
+                       "the tool path, home), the sensed state. Ctrl-C stops the motion, writes the record and "
+                       "exits 130.")
+    x.add_argument("run_dir", nargs="?", default=None, help="a deepbuilder train run folder")
+    x.add_argument("--random", action="store_true", help="random actions instead of a policy (with --case)")
+    x.add_argument("--case", choices=("a", "b"), default=None, help="the case study of --random (default: a)")
+    x.add_argument("--backend", choices=sorted(ROBOT_BACKENDS), default="sim",
+                   help="the robot backend (sim: the pybullet cell)")
+    x.add_argument("--token", default=None, help="required for backends that move a machine (default: "
+                   "$DEEPBUILDER_TOKEN)")
+    x.add_argument("--episodes", type=int, default=1, help="episodes")
+    x.add_argument("--actions", type=int, default=None, help="actions per episode (default: the env's)")
+    x.add_argument("--dry-run", action="store_true", help="plan and show, move nothing")
+    x.add_argument("--confirm", action=argparse.BooleanOptionalAction, default=None,
+                   help="ask y/n/q before each action's motion (default: on for backends that move a machine, "
+                   "off for sim)")
+    x.add_argument("--speed", type=float, default=0.5, help="speed scaling 0.1..1.0")
+    x.add_argument("--seed", type=int, default=0, help="seeds the episodes and the random actions")
+    x.add_argument("--out", default="runs/exec", help="the record's folder (record.json, images/, GLB)")
+    x.add_argument("--images", action="store_true", help="a PNG of the cell after each action")
+    x.add_argument("--realtime", action="store_true", help="sim: move in (scaled) real time")
+    x.add_argument("--config", default="{}", help="the scene's config as JSON (over the run's)")
+    x.set_defaults(fn=cmd_execute)
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="deepbuilder", description=__doc__.split("\n")[0], formatter_class=Formatter)
     parser.add_argument("--log-level", default="INFO", help="DEBUG, INFO, WARNING or ERROR")
@@ -545,6 +592,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.set_defaults(fn=cmd_plot)
 
     _cae_parser(sub)
+    _execute_parser(sub)
     return parser
 
 
