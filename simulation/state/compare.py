@@ -212,6 +212,22 @@ def surface_mesh(sdf: np.ndarray, grid: Grid, edge_voxels: float = 1.5) -> tuple
     return from_manifold(solid)
 
 
+def _view_box(sdf: np.ndarray, grid: Grid, pad_voxels: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
+    """``(lo, hi)``, each ``(3,)``: the box around the solid of ``sdf : grid.shape`` (SDF < 0) plus ``pad_voxels``,
+    within the grid, as a cube on its larger sides (the whole grid when nothing is inside)."""
+    inside = np.argwhere(np.asarray(sdf) < 0)
+    b = grid.bounds
+    if not len(inside):
+        return b[0].copy(), b[1].copy()
+    h = grid.spacing
+    lo = np.maximum(b[0] + inside.min(axis=0) * h - pad_voxels * h, b[0])
+    hi = np.minimum(b[0] + inside.max(axis=0) * h + pad_voxels * h, b[1])
+    side = float((hi - lo)[:2].max())
+    mid = 0.5 * (lo[:2] + hi[:2])
+    lo[:2], hi[:2] = mid - side / 2, mid + side / 2
+    return lo, hi
+
+
 def render_figure(inputs: Sequence[np.ndarray], recons: Mapping[str, Sequence[np.ndarray]], grid: Grid,
                   out: Path | str, *, titles: Sequence[str] | None = None, edge_voxels: float = 1.5,
                   panel_size: float = 2.6) -> Path:
@@ -225,10 +241,10 @@ def render_figure(inputs: Sequence[np.ndarray], recons: Mapping[str, Sequence[np
 
     cols = ["input", *recons]
     fig = plt.figure(figsize=(panel_size * len(cols), panel_size * len(inputs)))
-    b = grid.bounds
     light = np.array([0.35, -0.55, 0.75])
     light /= np.linalg.norm(light)
     for r, sdf in enumerate(inputs):
+        lo, hi = _view_box(sdf, grid)
         for c, name in enumerate(cols):
             ax = fig.add_subplot(len(inputs), len(cols), r * len(cols) + c + 1, projection="3d")
             grid_sdf = sdf if name == "input" else recons[name][r]
@@ -243,10 +259,10 @@ def render_figure(inputs: Sequence[np.ndarray], recons: Mapping[str, Sequence[np
                 ax.add_collection3d(pc)
             else:
                 ax.text2D(0.5, 0.5, "empty", transform=ax.transAxes, ha="center")
-            ax.set_xlim(b[0, 0], b[1, 0])
-            ax.set_ylim(b[0, 1], b[1, 1])
-            ax.set_zlim(b[0, 2], b[1, 2])
-            ax.set_box_aspect(tuple(b[1] - b[0]))
+            ax.set_xlim(lo[0], hi[0])
+            ax.set_ylim(lo[1], hi[1])
+            ax.set_zlim(lo[2], hi[2])
+            ax.set_box_aspect(tuple(hi - lo))
             ax.view_init(elev=25, azim=-60)
             ax.set_axis_off()
             ax.set_facecolor((0.55, 0.55, 0.58))

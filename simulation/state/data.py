@@ -52,11 +52,12 @@ from typing import TYPE_CHECKING, Any
 import manifold3d as m3d
 import numpy as np
 
-from geometry_service.lib import Grid, PrintParams, evaluate, from_manifold, mesh_sdf_grid, plan
+from geometry_service.lib import Grid, PrintParams, evaluate, from_manifold, plan
 from geometry_service.lib.mesh import box
 from geometry_service.lib.scenarios import random_supported_candidate
 from services.errors import InvalidInput
 from simulation.sim.structure import Structure
+from simulation.state.grid import play_volume_grid, state_sdf
 from simulation.worker.scenes.printing_spec import PrintingConfig
 
 if TYPE_CHECKING:
@@ -157,22 +158,6 @@ class Recipe:
 
 
 # ------------------------------------------------------------------------------------------------- grid and SDF
-def play_volume_grid(cfg: PrintingConfig) -> Grid:
-    """The printing scene's SDF grid: x, y the play field (``field_center`` +- ``field_size / 2``), z from 2 cm
-    under the table to ``volume_height``, ``sdf_shape`` points (corners included). ``bounds : (2, 3)``."""
-    (fx, fy), (sx, sy) = cfg.field_center, cfg.field_size
-    return Grid([[fx - sx / 2, fy - sy / 2, -0.02], [fx + sx / 2, fy + sy / 2, cfg.volume_height]], cfg.sdf_shape)
-
-
-def state_sdf(vertices: np.ndarray, faces: np.ndarray, grid: Grid) -> np.ndarray:
-    """The SDF of a state mesh (``vertices : (n, 3)``, ``faces : (m, 3)``) on ``grid`` -> ``grid.shape`` float32,
-    metres, negative inside; an empty mesh gives the grid's diagonal everywhere (as the scene does)."""
-    if len(faces) == 0:
-        diag = float(np.linalg.norm(grid.bounds[1] - grid.bounds[0]))
-        return np.full(grid.shape, diag, dtype=np.float32)
-    return mesh_sdf_grid(vertices, faces, grid).astype(np.float32)
-
-
 def allowed_box(grid: Grid, margin: float) -> np.ndarray:
     """``(2, 3)``: where a state may lie: the grid's box less ``margin`` on the sides and the top (not below)."""
     b = grid.bounds.copy()

@@ -29,13 +29,14 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from geometry_service.lib import Candidate, Grid, PrintParams, evaluate, mesh_sdf_grid, plan
+from geometry_service.lib import Candidate, PrintParams, evaluate, plan
 from geometry_service.lib.candidate import tilt_of
 from services.errors import InvalidInput
 from simulation.planning.home import plan_from_home
 from simulation.sim.printing_cell import PrintCell
 from simulation.sim.render import Camera, render_rgb, save_png
 from simulation.sim.structure import Structure
+from simulation.state.grid import play_volume_grid, state_sdf
 from simulation.worker.scenes.base import NoArgs, Scene, SceneConfig, command
 from simulation.worker.scenes.printing_spec import (  # re-exported: the models live in the spec
     SPEC,
@@ -63,9 +64,7 @@ class PrintingScene(Scene):
         self.cfg = config
         self.params = PrintParams()
         self.pcell = PrintCell(config)
-        (fx, fy), (sx, sy) = config.field_center, config.field_size
-        self.grid = Grid([[fx - sx / 2, fy - sy / 2, -0.02], [fx + sx / 2, fy + sy / 2, config.volume_height]],
-                         config.sdf_shape)
+        self.grid = play_volume_grid(config)
         self.encoder: Any = None
         if config.encoder != "none":  # torch and tensorly load only with an encoder that needs them
             from simulation.state.encoders import make_encoder
@@ -287,10 +286,7 @@ class PrintingScene(Scene):
         return dict(out)
 
     def _sdf(self) -> np.ndarray:
-        if self.structure.empty:
-            diag = float(np.linalg.norm(self.grid.bounds[1] - self.grid.bounds[0]))
-            return np.full(self.grid.shape, diag, dtype=np.float32)
-        return mesh_sdf_grid(*self.structure.mesh(), self.grid).astype(np.float32)
+        return state_sdf(*self.structure.mesh(), self.grid)
 
     def _observe(self, stages: dict[str, float] | None = None) -> dict[str, Any] | None:
         if self.encoder is None:

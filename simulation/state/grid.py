@@ -1,0 +1,25 @@
+"""The printing scene's SDF grid and the SDF of a state on it: one code path for the scene's observation and the
+autoencoder's training data (:mod:`simulation.state.data`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from geometry_service.lib import Grid, mesh_sdf_grid
+from simulation.worker.scenes.printing_spec import PrintingConfig
+
+
+def play_volume_grid(cfg: PrintingConfig) -> Grid:
+    """The printing scene's SDF grid: x, y the play field (``field_center`` +- ``field_size / 2``), z from 2 cm
+    under the table to ``volume_height``, ``sdf_shape`` points (corners included). ``bounds : (2, 3)``."""
+    (fx, fy), (sx, sy) = cfg.field_center, cfg.field_size
+    return Grid([[fx - sx / 2, fy - sy / 2, -0.02], [fx + sx / 2, fy + sy / 2, cfg.volume_height]], cfg.sdf_shape)
+
+
+def state_sdf(vertices: np.ndarray, faces: np.ndarray, grid: Grid) -> np.ndarray:
+    """The SDF of a state mesh (``vertices : (n, 3)``, ``faces : (m, 3)``) on ``grid`` -> ``grid.shape`` float32,
+    metres, negative inside; an empty mesh gives the grid's diagonal everywhere."""
+    if len(faces) == 0:
+        diag = float(np.linalg.norm(grid.bounds[1] - grid.bounds[0]))
+        return np.full(grid.shape, diag, dtype=np.float32)
+    return mesh_sdf_grid(vertices, faces, grid).astype(np.float32)
