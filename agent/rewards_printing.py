@@ -28,7 +28,10 @@ Shared factors (each in [0, 1])
   calls the proximity ratio "the sum" of the distance and the orientation terms; we default to their PRODUCT
   (as the authors' code does, ``proximity x tilt factor``): a sum pays 0.2 for a vertical nozzle anywhere in the
   room, which a policy learns to collect without approaching the structure. ``proximity_combine="mean"`` gives
-  the text's reading, ``w_prox * (f_d + f_t) / 2``.
+  the text's reading, ``w_prox * (f_d + f_t) / 2``. Proximity pays for every collision-free reachable pose (the
+  paper); ``proximity_when="printable"`` pays it only with a printable candidate: without permission to seed a SAC
+  policy learned to hover near the structure for proximity alone (bench/RESULTS.md, case B smoke run 2). Use it
+  with ``gym.make(..., reward_fn=make_print_reward_fn(PrintRewardParams(proximity_when="printable")))``.
 * printability, up to ``w_print = 0.3``: ``w_print * printability_ratio`` (ratio clipped to [0, 1]).
 * structure, up to ``w_struct = 0.3``, only when printable: ``s = clip(min(dh / h_seg, dA / A_face), 0, 1) * (1 -
   min(disp_mean / displacement_worst, 1))`` with ``dh = height_gain``, ``h_seg = segment_size[2]`` (the segment
@@ -110,6 +113,10 @@ class PrintRewardParams:
     proximity_combine: Literal["product", "mean"] = "product"
     #: how the height and area ratios combine: the paper's min, or max / mean
     structure_combine: Literal["min", "max", "mean"] = "min"
+    #: when proximity pays (both presets): for every collision-free reachable pose (the paper, "free"), or only with
+    #: a printable candidate ("printable"). Measured without permission to seed (bench/RESULTS.md, case B smoke run
+    #: 2): with "free" a policy learned to hover near the structure, upright, printing no more than random
+    proximity_when: Literal["free", "printable"] = "free"
     # -- ORIGINAL
     stage_self: float = 0.0
     stage_table: float = 0.04
@@ -129,6 +136,8 @@ class PrintRewardParams:
             raise ValueError(f"expected preset 'paper' or 'original', got {self.preset!r}")
         if self.proximity_combine not in ("product", "mean"):
             raise ValueError(f"expected proximity_combine 'product' or 'mean', got {self.proximity_combine!r}")
+        if self.proximity_when not in ("free", "printable"):
+            raise ValueError(f"expected proximity_when 'free' or 'printable', got {self.proximity_when!r}")
         if self.structure_combine not in ("min", "max", "mean"):
             raise ValueError(f"expected structure_combine 'min', 'max' or 'mean', got {self.structure_combine!r}")
         for f in fields(self):
@@ -283,8 +292,8 @@ def _paper(info: PrintStepInfo, p: PrintRewardParams) -> PrintRewardTerms:
     if info.collided:
         return PrintRewardTerms(total=0.0)
     prox_ratio, fd, ft = proximity_factor(info, p)
-    proximity = p.w_prox * prox_ratio
     printable = counts_as_printable(info, p)
+    proximity = p.w_prox * prox_ratio if printable or p.proximity_when == "free" else 0.0
     printability = p.w_print * _clip01(info.printability_ratio) if printable else 0.0
     f_struct = structure_ratio(info, p) if printable else 0.0
     f_def = deformation_factor(info.displacement_mean, p) if printable else 0.0
@@ -307,8 +316,8 @@ def _original(info: PrintStepInfo, p: PrintRewardParams) -> PrintRewardTerms:
     if info.collided:
         return PrintRewardTerms(total=stage, stage=stage)
     prox_ratio, fd, ft = proximity_factor(info, p)
-    proximity = p.orig_w_prox * prox_ratio
     printable = counts_as_printable(info, p)
+    proximity = p.orig_w_prox * prox_ratio if printable or p.proximity_when == "free" else 0.0
     printability = p.orig_w_print * _clip01(info.printability_ratio) if printable else 0.0
     g = original_growth(info, p) if printable else 0.0
     structure = p.orig_w_struct * g

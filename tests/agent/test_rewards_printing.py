@@ -473,3 +473,18 @@ def test_names() -> None:
     assert p.COLLISION_CLASSES == ("self", "table", "walls_ceiling", "state")
     # every reply key of the brief is in FIELDS
     assert set(_reply()) - {"time_s"} <= set(p.FIELDS.values()) and p.FIELDS["timings"] == "time_s"
+
+
+@pytest.mark.parametrize("preset", ["paper", "original"])
+def test_proximity_only_with_a_printable_candidate(preset: str) -> None:
+    """``proximity_when="printable"``: hovering upright next to the structure earns no proximity (the gaming found
+    in case B's second smoke run); a print there keeps it."""
+    free = PrintRewardParams(preset=preset)  # type: ignore[arg-type]
+    strict = PrintRewardParams(preset=preset, proximity_when="printable")  # type: ignore[arg-type]
+    hover = info(tcp_state_distance=0.0, tcp_tilt=0.0)
+    assert print_reward(hover, free).proximity > 0.2
+    assert print_reward(hover, strict).proximity == 0.0
+    near_print = printed(tcp_state_distance=0.0, tcp_tilt=0.0)
+    assert print_reward(near_print, strict).proximity == print_reward(near_print, free).proximity > 0.2
+    with pytest.raises(ValueError, match="proximity_when"):
+        PrintRewardParams(proximity_when="always")  # type: ignore[arg-type]
