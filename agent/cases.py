@@ -82,8 +82,9 @@ class Case:
     screenshot_config_key: str
     #: the scene's ``export`` format of a structure for the renders of an evaluation (None: the scene has none)
     export_format: str | None
-    #: (algo, env_kwargs) -> the paper's settings (:data:`SETTINGS`) of a run of this case
-    defaults: Callable[[str, Mapping[str, Any]], dict[str, Any]]
+    #: (algo, env_kwargs) -> the paper's settings of a run of this case (all of :data:`SETTINGS` but
+    #: ``drops_per_play``, which :meth:`defaults` takes from the env's kwargs)
+    paper_settings: Callable[[str, Mapping[str, Any]], dict[str, Any]]
 
     @property
     def env_ids(self) -> tuple[str, str]:
@@ -92,6 +93,10 @@ class Case:
     def actions_of(self, env_kwargs: Mapping[str, Any]) -> int:
         """Actions per play of an env made with ``env_kwargs``."""
         return int(env_kwargs.get(self.actions_kwarg, self.actions_per_play))
+
+    def defaults(self, algo: str, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+        """Every setting of :data:`SETTINGS` for ``algo`` on an env made with ``env_kwargs``."""
+        return {"drops_per_play": self.actions_of(env_kwargs), **self.paper_settings(algo, env_kwargs)}
 
     def row(self, play: Mapping[str, Any], number: int, timesteps: int, phase: str) -> dict[str, Any]:
         """The ``plays.csv`` row of a finished play."""
@@ -170,7 +175,6 @@ def _plot_columns_a(rows: Sequence[Mapping[str, str]]) -> dict[str, np.ndarray]:
 def _defaults_a(algo: str, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
     """The appendix, case study A: one set for every algorithm."""
     return {
-        "drops_per_play": int(env_kwargs.get("max_drops", 20)),
         "learning_rate": 3e-4,
         "net_arch": [256, 256],
         "gamma": 0.99,
@@ -220,7 +224,7 @@ CASE_A = Case(
     precollect_maxes=("max_tower_height",),
     screenshot_config_key=scene_api.SCREENSHOT_CONFIG_KEY,
     export_format=None,
-    defaults=_defaults_a,
+    paper_settings=_defaults_a,
 )
 
 
@@ -301,7 +305,6 @@ def _defaults_b(algo: str, env_kwargs: Mapping[str, Any]) -> dict[str, Any]:
     else:
         gamma, batch, tau = 0.9, 128, 0.05
     return {
-        "drops_per_play": int(env_kwargs.get("max_actions", 30)),
         "learning_rate": 3e-4,
         "net_arch": [432, 360],
         "gamma": gamma,
@@ -354,7 +357,7 @@ CASE_B = Case(
     precollect_maxes=("max_height", "final_segments"),
     screenshot_config_key=printing_api.SCREENSHOT_CONFIG_KEY,
     export_format="glb",
-    defaults=_defaults_b,
+    paper_settings=_defaults_b,
 )
 
 CASES: dict[str, Case] = {"a": CASE_A, "b": CASE_B}

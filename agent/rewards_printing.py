@@ -288,13 +288,20 @@ def _bounded(terms: PrintRewardTerms) -> PrintRewardTerms:
     return terms if total == terms.total else PrintRewardTerms(**{**terms.as_dict(), "total": total})
 
 
+def _shared_terms(info: PrintStepInfo, p: PrintRewardParams, w_prox: float, w_print: float
+                  ) -> tuple[bool, float, float, float, float]:
+    """What both presets pay a collision-free pose: (printable, proximity, printability, f_distance, f_tilt)."""
+    prox_ratio, fd, ft = proximity_factor(info, p)
+    printable = counts_as_printable(info, p)
+    proximity = w_prox * prox_ratio if printable or p.proximity_when == "free" else 0.0
+    printability = w_print * _clip01(info.printability_ratio) if printable else 0.0
+    return printable, proximity, printability, fd, ft
+
+
 def _paper(info: PrintStepInfo, p: PrintRewardParams) -> PrintRewardTerms:
     if info.collided:
         return PrintRewardTerms(total=0.0)
-    prox_ratio, fd, ft = proximity_factor(info, p)
-    printable = counts_as_printable(info, p)
-    proximity = p.w_prox * prox_ratio if printable or p.proximity_when == "free" else 0.0
-    printability = p.w_print * _clip01(info.printability_ratio) if printable else 0.0
+    printable, proximity, printability, fd, ft = _shared_terms(info, p, p.w_prox, p.w_print)
     f_struct = structure_ratio(info, p) if printable else 0.0
     f_def = deformation_factor(info.displacement_mean, p) if printable else 0.0
     structure = p.w_struct * f_struct * f_def
@@ -315,10 +322,7 @@ def _original(info: PrintStepInfo, p: PrintRewardParams) -> PrintRewardTerms:
     stage = collision_stage(info, p)
     if info.collided:
         return PrintRewardTerms(total=stage, stage=stage)
-    prox_ratio, fd, ft = proximity_factor(info, p)
-    printable = counts_as_printable(info, p)
-    proximity = p.orig_w_prox * prox_ratio if printable or p.proximity_when == "free" else 0.0
-    printability = p.orig_w_print * _clip01(info.printability_ratio) if printable else 0.0
+    printable, proximity, printability, fd, ft = _shared_terms(info, p, p.orig_w_prox, p.orig_w_print)
     g = original_growth(info, p) if printable else 0.0
     structure = p.orig_w_struct * g
     return PrintRewardTerms(

@@ -92,7 +92,6 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._play: dict[str, Any] = {}
         #: timings of the last step as the scene reported them, plus the client's round trip
         self.last_timings: dict[str, float] = {}
-        self._rtt = 0.0
 
     # -- observation --------------------------------------------------------------------------
     def _observe(self, height_field: np.ndarray) -> np.ndarray:
@@ -134,11 +133,12 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         if not np.all(np.isfinite(a)):
             raise InvalidAction(f"expected finite joint values, got {a.tolist()}")
         self._drops += 1
-        content, abandoned = self._call_step(scene_api.STEP_COMMAND, {scene_api.ACTION_ARG: a.tolist()}, "drops")
+        content, abandoned, rtt = self._call_step(scene_api.STEP_COMMAND, {scene_api.ACTION_ARG: a.tolist()},
+                                                  "drops")
         if abandoned is not None:
             return self._obs.copy(), 0.0, False, True, abandoned
         step = scene_api.parse_step(content)
-        self._add_timings(step.timings)
+        self._add_timings(step.timings, rtt)
         terms = self.reward_fn(step)
         self._obs = self._observe(step.height_field)
         self._play["return"] += terms.total
@@ -158,10 +158,11 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
             )
         return self._obs.copy(), float(terms.total), False, truncated, info
 
-    def _call_step(self, command: str, args: dict[str, Any], count_key: str) -> tuple[Any, dict[str, Any] | None]:
-        """The scene's reply to one step (and None), or (None, the info of an abandoned episode) when the instance
-        was restarted or the worker does not answer; the round trip goes to ``last_timings`` by
-        :meth:`_add_timings`. ``count_key`` names the play's action count (``drops``, ``actions``)."""
+    def _call_step(self, command: str, args: dict[str, Any], count_key: str
+                   ) -> tuple[Any, dict[str, Any] | None, float]:
+        """The scene's reply to one step, None and the round trip (s); or None, the info of an abandoned episode
+        and 0 when the instance was restarted or the worker does not answer. ``count_key`` names the play's action
+        count (``drops``, ``actions``)."""
         t0 = time.perf_counter()
         try:
             content = self.backend.call(command, args)
@@ -171,13 +172,12 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
             self._needs_open = True
             info: dict[str, Any] = {"instance_restarted": restarted, "worker_fault": None if restarted else str(exc)}
             info["play"] = dict(self._play, **{count_key: self._drops}, abandoned=True)
-            return None, info
-        self._rtt = time.perf_counter() - t0
-        return content, None
+            return None, info, 0.0
+        return content, None, time.perf_counter() - t0
 
-    def _add_timings(self, timings: dict[str, float]) -> None:
-        """The scene's stage times of this step and the client's round trip, summed over the play too."""
-        self.last_timings = dict(timings, client_round_trip_s=self._rtt)
+    def _add_timings(self, timings: dict[str, float], rtt: float) -> None:
+        """The scene's stage times of this step and the client's round trip ``rtt``, summed over the play too."""
+        self.last_timings = dict(timings, client_round_trip_s=rtt)
         seconds = self._play["seconds"]
         for key, value in self.last_timings.items():
             seconds[key] = seconds.get(key, 0.0) + value

@@ -105,12 +105,12 @@ class PrintingEnv(BlockStackingEnv):
         if not np.all(np.isfinite(a)):
             raise InvalidAction(f"expected finite action values, got {a.tolist()}")
         self._drops += 1
-        content, abandoned = self._call_step(printing_api.STEP_COMMAND, {printing_api.ACTION_ARG: a.tolist()},
-                                             "actions")
+        content, abandoned, rtt = self._call_step(printing_api.STEP_COMMAND,
+                                                  {printing_api.ACTION_ARG: a.tolist()}, "actions")
         if abandoned is not None:
             return self._obs.copy(), 0.0, False, True, abandoned
         step = printing_api.parse_step(content)
-        self._add_timings(step.timings)
+        self._add_timings(step.timings, rtt)
         terms = self.print_reward_fn(step)
         if len(step.observation):
             self._obs = self._observe_values(step.observation)

@@ -25,6 +25,7 @@ import numpy as np
 from simulation.sim.cell import Cell, CellSpec, CollisionResult
 from simulation.sim.ur10 import quat_from_matrix
 from simulation.sim.ur_ik import ik_nearest
+from simulation.worker.scenes.printing_spec import PrintingConfig
 
 PRINT_COLLISION_CLASSES = ("none", "self", "table", "walls_ceiling", "state")
 #: the nozzle straight down: TCP x along world x, z down
@@ -49,15 +50,14 @@ class ActionPose:
         return quat_from_matrix(self.tcp[:3, :3])
 
 
-def action_at(cfg: object, x: float, y: float, z: float, rotation: float = 0.0) -> list[float]:
+def action_at(cfg: PrintingConfig, x: float, y: float, z: float, rotation: float = 0.0) -> list[float]:
     """The 7-value action (either mode of ``cfg``, a ``PrintingConfig``) whose nozzle points straight down with
     its tip at ``(x, y, z)`` (m, base frame) and the candidate turned by ``rotation`` (rad); for scripted prints,
     tests and benchmarks. Raises ValueError when the pose lies outside the action's range."""
-    c = cfg
-    rot = rotation / math.radians(c.rotation_span_deg)  # type: ignore[attr-defined]
-    if c.action_mode == "pose":  # type: ignore[attr-defined]
-        (fx, fy), (sx, sy) = c.field_center, c.field_size  # type: ignore[attr-defined]
-        z0, z1 = c.pose_z_range  # type: ignore[attr-defined]
+    rot = rotation / math.radians(cfg.rotation_span_deg)
+    if cfg.action_mode == "pose":
+        (fx, fy), (sx, sy) = cfg.field_center, cfg.field_size
+        z0, z1 = cfg.pose_z_range
         a = [(x - fx) / (sx / 2), (y - fy) / (sy / 2), 2 * (z - z0) / (z1 - z0) - 1, 0.0, 0.0, 0.0, rot]
     else:
         from simulation.sim.ur10 import NOZZLE_TCP_OFFSET
@@ -65,8 +65,8 @@ def action_at(cfg: object, x: float, y: float, z: float, rotation: float = 0.0) 
         tcp = np.eye(4)
         tcp[:3, :3] = DOWN
         tcp[:3, 3] = [x, y, z]
-        centre = np.asarray(c.centre_pose)  # type: ignore[attr-defined]
-        span = np.radians(np.asarray(c.joint_span_deg))  # type: ignore[attr-defined]
+        centre = np.asarray(cfg.centre_pose)
+        span = np.radians(np.asarray(cfg.joint_span_deg))
         q = ik_nearest(tcp, NOZZLE_TCP_OFFSET, centre, centre - span, centre + span)
         if q is None:
             raise ValueError(f"expected a pose the joint action reaches from the centre pose, got {(x, y, z)}")
@@ -87,15 +87,14 @@ def lean(tilt: float, azimuth: float) -> np.ndarray:
 class PrintCell:
     """The collision world of the printing cell and the action mapping (``cfg`` is a ``PrintingConfig``)."""
 
-    def __init__(self, cfg: object) -> None:
+    def __init__(self, cfg: PrintingConfig) -> None:
         self.cfg = cfg
         self.spec = CellSpec(block_source=False)
         self.cell = Cell(self.spec, tool="nozzle")
-        c = cfg
-        self.centre = np.asarray(c.centre_pose, dtype=np.float64)  # type: ignore[attr-defined]
-        self.span = np.radians(np.asarray(c.joint_span_deg, dtype=np.float64))  # type: ignore[attr-defined]
-        self.rotation_span = math.radians(c.rotation_span_deg)  # type: ignore[attr-defined]
-        self.mode: str = c.action_mode  # type: ignore[attr-defined]
+        self.centre = np.asarray(cfg.centre_pose, dtype=np.float64)
+        self.span = np.radians(np.asarray(cfg.joint_span_deg, dtype=np.float64))
+        self.rotation_span = math.radians(cfg.rotation_span_deg)
+        self.mode: str = cfg.action_mode
 
     # -- actions ------------------------------------------------------------------------------------------
     def resolve(self, a: np.ndarray) -> ActionPose:
@@ -106,13 +105,13 @@ class PrintCell:
             # the same configuration within the planner's box (+-pi): a joint turned by 2 pi is the same pose
             q = np.arctan2(np.sin(q), np.cos(q))
             return ActionPose(q, self.cell.tcp_pose(q), rotation)
-        c = self.cfg
-        (fx, fy), (sx, sy) = c.field_center, c.field_size  # type: ignore[attr-defined]
-        z0, z1 = c.pose_z_range  # type: ignore[attr-defined]
+        cfg = self.cfg
+        (fx, fy), (sx, sy) = cfg.field_center, cfg.field_size
+        z0, z1 = cfg.pose_z_range
         pos = np.array([fx + 0.5 * sx * a[0], fy + 0.5 * sy * a[1], z0 + 0.5 * (z1 - z0) * (a[2] + 1.0)])
-        tilt = math.radians(c.max_tilt_deg) * min(1.0, math.hypot(a[3], a[4]))  # type: ignore[attr-defined]
+        tilt = math.radians(cfg.max_tilt_deg) * min(1.0, math.hypot(a[3], a[4]))
         azimuth = math.atan2(a[4], a[3])
-        yaw = float(a[5]) * math.radians(c.yaw_span_deg)  # type: ignore[attr-defined]
+        yaw = float(a[5]) * math.radians(cfg.yaw_span_deg)
         cy, sy_ = math.cos(yaw), math.sin(yaw)
         rz = np.array([[cy, -sy_, 0.0], [sy_, cy, 0.0], [0.0, 0.0, 1.0]])
         tcp = np.eye(4)

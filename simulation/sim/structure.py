@@ -25,9 +25,10 @@ from dataclasses import dataclass, field
 import manifold3d as m3d
 import numpy as np
 
-from geometry_service.lib import Printability, StateMeasures, closest_point, measure_state
+from geometry_service.lib import Printability, StateMeasures, ToolPath, closest_point, measure_state
 from geometry_service.lib.mesh import box, from_manifold
 from simulation.sim.deformation import MATERIALS, ClusterSystem, Material, particles_in_box, particles_in_solid
+from simulation.worker.scenes.printing_spec import PrintingConfig
 
 log = logging.getLogger(__name__)
 
@@ -46,7 +47,7 @@ class Segment:
     layer_frame: np.ndarray
     size: np.ndarray
     cluster: int
-    toolpath: object | None = None
+    toolpath: ToolPath | None = None
     displacement: float = 0.0
     angle: float = 0.0
 
@@ -73,14 +74,14 @@ class Structure:
     _support: tuple[m3d.Manifold, m3d.Manifold] | None = None
 
     @classmethod
-    def start(cls, rng: np.random.Generator, cfg: object) -> Structure:
+    def start(cls, rng: np.random.Generator, cfg: PrintingConfig) -> Structure:
         """Seeded initial blocks (see the module doc) for a ``PrintingConfig`` ``cfg``."""
-        c = cfg
-        lo, hi = c.initial_blocks  # type: ignore[attr-defined]
+        lo, hi = cfg.initial_blocks
         count = int(rng.integers(lo, hi + 1))
-        size = tuple(float(v) for v in c.block_size)  # type: ignore[attr-defined]
+        bx, by, bz = (float(v) for v in cfg.block_size)
+        size = (bx, by, bz)
         radius = 0.5 * math.hypot(size[0], size[1])
-        (fx, fy), (rx, ry) = c.field_center, c.block_region  # type: ignore[attr-defined]
+        (fx, fy), (rx, ry) = cfg.field_center, cfg.block_region
         centres: list[np.ndarray] = []
         blocks: list[Block] = []
         for _ in range(200 * max(1, count)):
@@ -95,19 +96,19 @@ class Structure:
                                       [0.0, 0.0, 1.0]])
             frame[:3, 3] = [xy[0], xy[1], size[2] / 2]
             centres.append(xy)
-            blocks.append(Block(size, frame))  # type: ignore[arg-type]
+            blocks.append(Block(size, frame))
         if len(blocks) < count:
             log.warning("placed %d of %d initial blocks: the block region is too small", len(blocks), count)
-        overrides = {k: getattr(c, k) for k in ("stiffness", "damping") if getattr(c, k) is not None}
-        material = dataclasses.replace(MATERIALS[c.material], **overrides)  # type: ignore[attr-defined]
-        system = ClusterSystem(material, iterations=c.deformation_iterations)  # type: ignore[attr-defined]
+        overrides = {k: getattr(cfg, k) for k in ("stiffness", "damping") if getattr(cfg, k) is not None}
+        material = dataclasses.replace(MATERIALS[cfg.material], **overrides)
+        system = ClusterSystem(material, iterations=cfg.deformation_iterations)
         for b in blocks:
-            system.add_fixed(particles_in_box(np.asarray(b.size), b.frame, c.particle_spacing))  # type: ignore
-        sx, sy = c.field_size  # type: ignore[attr-defined]
+            system.add_fixed(particles_in_box(np.asarray(b.size), b.frame, cfg.particle_spacing))
+        sx, sy = cfg.field_size
         slab_frame = np.eye(4)
         slab_frame[:3, 3] = [fx, fy, -SLAB_DEPTH / 2]
         slab = box((sx + 0.4, sy + 0.4, SLAB_DEPTH), slab_frame)
-        out = cls(blocks, material, c.particle_spacing, c.link_distance, c.seed_on_table,  # type: ignore
+        out = cls(blocks, material, cfg.particle_spacing, cfg.link_distance, cfg.seed_on_table,
                   slab, system)
         out.solid = out._rebuild()
         return out
@@ -142,7 +143,7 @@ class Structure:
         return from_manifold(self.solid)
 
     # -- printing -----------------------------------------------------------------------------------------
-    def add(self, result: Printability, toolpath: object | None) -> dict[str, float]:
+    def add(self, result: Printability, toolpath: ToolPath | None) -> dict[str, float]:
         """Unite a printable ``result``'s segment, attach its cluster, settle; the deformation figures."""
         addition = result.addition_world()
         assert result.printable and addition is not None

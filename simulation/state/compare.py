@@ -31,8 +31,9 @@ import manifold3d as m3d
 import numpy as np
 
 from geometry_service.lib import Grid, from_manifold
-from simulation.state.data import CAEDataset, play_volume_grid, state_sdf
+from simulation.state.data import CAEDataset
 from simulation.state.encoders import Encoder, make_encoder
+from simulation.state.grid import play_volume_grid, state_sdf
 from simulation.state.train_cae import reconstruction_metrics
 from simulation.worker.scenes.printing_spec import PrintingConfig
 

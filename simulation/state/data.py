@@ -16,7 +16,7 @@ archive can be downloaded here, so the states are made the way the printing scen
    the axis growing with height) and bending (the axis bent into an arc in a random direction), applied to the
    vertices of the solid refined to ``refine_length`` edges (:func:`warp_points`); amplitudes are halved until
    the warped solid stays in the play volume (the table plane z = 0 stays where it is);
-4. the SDF on the scene's grid (:func:`play_volume_grid`, :func:`state_sdf`: the same code path as the scene's
+4. the SDF on the scene's grid (:mod:`simulation.state.grid`: the same code path as the scene's
    ``_sdf``), stored clean; the 1.5 mm noise is drawn by the loader on the training *input* only (targets stay
    clean), fresh per epoch (:class:`CAEDataset`).
 

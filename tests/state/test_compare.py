@@ -24,8 +24,9 @@ from simulation.state.compare import (
     run_eval,
     surface_mesh,
 )
-from simulation.state.data import Recipe, generate, make_sample, play_volume_grid
+from simulation.state.data import Recipe, generate, make_sample
 from simulation.state.encoders import from_wire, make_encoder
+from simulation.state.grid import play_volume_grid
 from simulation.worker.scenes.printing_spec import PrintingConfig
 
 

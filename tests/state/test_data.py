@@ -26,10 +26,9 @@ from simulation.state.data import (
     generate,
     load_manifest,
     make_sample,
-    play_volume_grid,
-    state_sdf,
     warp_points,
 )
+from simulation.state.grid import play_volume_grid, state_sdf
 from simulation.worker.scenes.printing_spec import PrintingConfig
 
 TINY = Recipe(config={"material": "rigid", "sdf_shape": (16, 16, 16)}, max_segments=3)

@@ -222,10 +222,10 @@ class PrintingScene(Scene):
         path = None
         paths = [g.toolpath for g in self.structure.segments if g.toolpath is not None] if args.toolpaths else []
         if paths:
-            path = PathData(np.vstack([tp.positions for tp in paths]),  # type: ignore[attr-defined]
-                            np.concatenate([tp.extrude for tp in paths]),  # type: ignore[attr-defined]
-                            np.concatenate([tp.layer for tp in paths]),  # type: ignore[attr-defined]
-                            paths[-1].quaternion)  # type: ignore[attr-defined]
+            path = PathData(np.vstack([tp.positions for tp in paths]),
+                            np.concatenate([tp.extrude for tp in paths]),
+                            np.concatenate([tp.layer for tp in paths]),
+                            paths[-1].quaternion)
         if mesh is None and path is None:
             raise InvalidInput("expected a structure or a tool path to export, got an empty play field")
         data, media = export(args.format, mesh, path)
