@@ -86,9 +86,11 @@ class PrintabilityResponse(BaseModel):
 
 
 class ToolpathResponse(PrintabilityResponse):
-    waypoints: list[list[float]] = Field(description="(n, 3) world positions; the first and last are the pose")
+    waypoints: list[list[float]] = Field(description="(n, 3) world positions of the nozzle tip; the first is the "
+                                                     "pose, the last retract_height above the segment")
     extrude: list[bool] = Field(description="(n,) the move into waypoint i extrudes")
-    layer: list[int] = Field(description="(n,) layer index, -1 at the action pose")
+    layer: list[int] = Field(description="(n,) layer index, -1 at the action pose (the start) and the retract "
+                                         "point (the end, straight up from the last bead)")
     quaternion: list[float] = Field(description="nozzle orientation of every waypoint (x, y, z, w)")
     layer_count: int
     layer_height: float

@@ -54,6 +54,9 @@ class PrintParams:
     #: Slicing: layer height and bead (extrusion) width.
     layer_height: float = 0.003
     bead_width: float = 0.004
+    #: After the last layer the nozzle leaves along the build direction to this far above the segment's top (not
+    #: back through what it just printed to the action pose at the candidate's centre).
+    retract_height: float = 0.01
     #: Feed rates (m/s) for the print time: extruding and travelling moves.
     feed_rate: float = 0.02
     travel_rate: float = 0.1

@@ -1,9 +1,12 @@
 """Slicing a printable segment into a tool path: layers parallel to the TCP plane, outline plus infill.
 
-Layers are the planes z = z_min + (k + 1/2) * layer_height of the layer frame (see :mod:`candidate`), sliced
-with ``Manifold.slice`` (about 100x faster than trimesh's ``section_multiplane`` here). Each layer gets its
-outline inset by half a bead, then a zig-zag infill of lines one bead apart inside the outline, alternating
-between the layer's x and y directions. The path starts and ends at the action pose (``layer == -1``).
+Layers are cut at the planes z = z_min + (k + 1/2) * layer_height of the layer frame (see :mod:`candidate`) with
+``Manifold.slice`` (about 100x faster than trimesh's ``section_multiplane`` here) and printed with the nozzle tip
+half a layer higher, at the layer's top, as a slicer does. Each layer gets its outline inset by half a bead,
+then a zig-zag infill of lines one bead apart inside the outline, alternating between the layer's x and y
+directions. The path starts at the action pose (the candidate's centre) and ends
+``retract_height`` above the segment's top, straight up from the last bead (both ``layer == -1``): going back to
+the action pose would drive the nozzle through what it just printed.
 
 Robustness (the paper's script failed on about 5 % of cases): a section too thin for the bead is inset by
 ever smaller amounts down to a hair, so every non-empty section gets an outline; the only failure left is a
@@ -34,8 +37,9 @@ _INSETS = (0.5, 0.25, 0.0625, 1e-3)
 class ToolPath:
     """Waypoints in world coordinates; the move *into* waypoint i extrudes when ``extrude[i]``.
 
-    positions : (n, 3) float; extrude : (n,) bool; layer : (n,) int (-1 at the action pose);
-    layer_heights : (k,) float, z of each layer in the layer frame; quaternion : (4,) nozzle orientation."""
+    positions : (n, 3) float; extrude : (n,) bool; layer : (n,) int (-1 at the action pose and the retract point);
+    layer_heights : (k,) float, z of each layer's top in the layer frame, where the nozzle tip runs (the section is
+    cut through the layer's middle, half a layer lower); quaternion : (4,) nozzle orientation."""
 
     positions: np.ndarray
     extrude: np.ndarray
@@ -71,9 +75,10 @@ def plan(result: Printability, params: PrintParams | None = None) -> ToolPath:
     if lines > MAX_PATH_LINES:
         raise GeometryInputError(f"expected a tool path of at most {MAX_PATH_LINES} lines, got about {lines:.0f} "
                                  f"({n} layers of {p.layer_height} m, bead width {p.bead_width} m)")
-    heights = z0 + (np.arange(n) + 0.5) * p.layer_height
-    if heights[-1] >= z1:  # a segment thinner than one layer: one layer through its middle
-        heights = np.array([0.5 * (z0 + z1)])
+    heights = z0 + (np.arange(n) + 0.5) * p.layer_height  # each layer's section is cut through its middle
+    tops = heights + 0.5 * p.layer_height  # and printed with the nozzle tip at its top, on the bead it lays
+    if heights[-1] >= z1:  # a segment thinner than one layer: one layer through its middle, up to its top
+        heights, tops = np.array([0.5 * (z0 + z1)]), np.array([z1])
     points: list[np.ndarray] = [np.zeros((1, 3))]
     flags: list[np.ndarray] = [np.zeros(1, dtype=bool)]
     layers: list[np.ndarray] = [np.full(1, -1)]
@@ -85,14 +90,16 @@ def plan(result: Printability, params: PrintParams | None = None) -> ToolPath:
         xy, ext = _layer_moves(section, p.bead_width, vertical=bool(k % 2))
         if len(xy) == 0:
             continue
-        used.append(float(z))
-        points.append(np.column_stack([xy, np.full(len(xy), z)]))
+        used.append(float(tops[k]))
+        points.append(np.column_stack([xy, np.full(len(xy), tops[k])]))
         flags.append(ext)
         layers.append(np.full(len(xy), len(used) - 1))
     if not used:
         raise NotPrintable("expected a segment with at least one non-empty layer, got none",
                            extra={"reason": "no_layers"})
-    points.append(np.zeros((1, 3)))
+    end = points[-1][-1].copy()  # off the last layer straight up the build direction, clear of the segment's top
+    end[2] = z1 + p.retract_height
+    points.append(end[None, :])
     flags.append(np.zeros(1, dtype=bool))
     layers.append(np.full(1, -1))
     local = np.vstack(points)

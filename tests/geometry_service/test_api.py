@@ -71,8 +71,9 @@ def test_toolpath_route(client: httpx.Client) -> None:
     body = r.json()
     wp = np.asarray(body["waypoints"])
     assert body["printable"] and body["segment"] is None
-    assert np.allclose(wp[0], DOWN_POSE["position"]) and np.allclose(wp[-1], DOWN_POSE["position"])
     layers = np.asarray(body["layer"])
+    assert np.allclose(wp[0], DOWN_POSE["position"]) and layers[0] == layers[-1] == -1
+    assert np.allclose(wp[-1, :2], wp[-2, :2]) and wp[-1, 2] > wp[-2, 2]  # off the last bead straight up
     zs = [wp[layers == k, 2] for k in range(body["layer_count"])]
     assert all(np.ptp(z) < 1e-9 for z in zs) and np.allclose(np.diff([z[0] for z in zs]), 0.005)
     assert body["print_time"] > body["extrude_length"] / body["feed_rate"] > 0

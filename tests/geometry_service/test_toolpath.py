@@ -22,14 +22,20 @@ INSIDE_TOL = 1e-7
 
 
 def check_invariants(result: Printability, path: ToolPath, params: PrintParams) -> None:
-    """Every waypoint inside the segment and on its layer's plane; layers one layer height apart; the path starts
-    and ends at the action pose; lengths and time add up."""
+    """Every waypoint inside the segment and at its layer's top; layers one layer height apart; the path starts at
+    the action pose and ends straight up from the last bead, above the segment (not back through it); lengths and
+    time add up."""
     assert np.allclose(path.positions[0], result.candidate.position) and not path.extrude[0]
-    assert np.allclose(path.positions[-1], result.candidate.position) and path.layer[-1] == -1
+    assert path.layer[-1] == -1 and not path.extrude[-1]
     assert path.extrude.any()
     local = to_frame(path.positions, invert(path.layer_frame))
     on_layers = path.layer >= 0
     assert np.allclose(local[on_layers, 2], path.layer_heights[path.layer[on_layers]], atol=1e-9)
+    seg_top = float(result.segment_layer.bounding_box()[5])
+    assert np.allclose(local[-1, :2], local[-2, :2]) and local[-1, 2] == pytest.approx(seg_top + params.retract_height)
+    if path.layer_count > 1:  # the tip rides a layer height above the bottom of its layer: at the layer's top
+        seg_bottom = float(result.segment_layer.bounding_box()[2])
+        assert path.layer_heights[0] == pytest.approx(seg_bottom + params.layer_height, abs=1e-9)
     if path.layer_count > 1:
         assert np.all(np.diff(path.layer_heights) > 0)
         assert np.allclose(np.round(np.diff(path.layer_heights) / params.layer_height), 1)  # no layer skipped
