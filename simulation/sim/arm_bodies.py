@@ -15,17 +15,21 @@ import pybullet as p
 
 from simulation.sim.ur10 import Joints, Shape, arm_shapes, link_frames, quat_from_matrix, tool_shapes
 
-_KINDS = {"box": p.GEOM_BOX, "cylinder": p.GEOM_CYLINDER, "capsule": p.GEOM_CAPSULE}
+_KINDS = {"box": p.GEOM_BOX, "cylinder": p.GEOM_CYLINDER, "capsule": p.GEOM_CAPSULE, "mesh": p.GEOM_MESH}
 _COLORS = {"gripper_body": (0.15, 0.15, 0.17, 1.0), "finger_left": (0.2, 0.2, 0.22, 1.0),
            "finger_right": (0.2, 0.2, 0.22, 1.0), "base_link": (0.3, 0.3, 0.32, 1.0)}
 
 
-def _arrays(shapes: Iterable[Shape]) -> dict[str, list]:
+def shape_arrays(shapes: Iterable[Shape]) -> dict[str, list]:
+    """The keyword lists of ``createCollisionShapeArray`` / ``createVisualShapeArray`` for ``shapes`` (mesh shapes
+    by file: their convex hull)."""
     out: dict[str, list] = {"shapeTypes": [], "radii": [], "halfExtents": [], "lengths": [], "positions": [],
-                            "orientations": []}
+                            "orientations": [], "fileNames": [], "meshScales": []}
     for sh in shapes:
         out["shapeTypes"].append(_KINDS[sh.kind])
-        if sh.kind == "box":
+        out["fileNames"].append(sh.file)
+        out["meshScales"].append([1.0, 1.0, 1.0])
+        if sh.kind in ("box", "mesh"):
             out["radii"].append(0.0)
             out["halfExtents"].append([v / 2 for v in sh.size])
             out["lengths"].append(0.0)
@@ -45,7 +49,7 @@ class ArmBodies:
         self.client = client
         self.bodies: dict[str, int] = {}
         for name, shapes in {**arm_shapes(), **tool_shapes(None)}.items():
-            a = _arrays(shapes)
+            a = shape_arrays(shapes)
             col = p.createCollisionShapeArray(
                 shapeTypes=a["shapeTypes"], radii=a["radii"], halfExtents=a["halfExtents"], lengths=a["lengths"],
                 collisionFramePositions=a["positions"], collisionFrameOrientations=a["orientations"],

@@ -53,6 +53,12 @@ PRINT_HEAD_BODY = (0.11, 0.11, 0.15)  # x, y, z (along the flange axis)
 NOZZLE_RADIUS = 0.012
 NOZZLE_LENGTH = 0.08
 NOZZLE_TCP_OFFSET = PRINT_HEAD_BODY[2] + NOZZLE_LENGTH
+#: the nozzle's tip: a cone from a flat annulus of this radius around the orifice, widening at this half-angle to
+#: the nozzle's radius. At 45 deg a nozzle tilted by the printability limit (45 deg) lays its cone flat along the
+#: layer plane, as a real nozzle's tip does; a flat-bottomed 24 mm cylinder would dig its rim into any support
+NOZZLE_TIP_RADIUS = 0.0015
+NOZZLE_CONE_DEG = 45.0
+NOZZLE_CONE_LENGTH = (NOZZLE_RADIUS - NOZZLE_TIP_RADIUS) / math.tan(math.radians(NOZZLE_CONE_DEG))
 #: the tools the cell can carry
 TOOLS = ("gripper", "nozzle")
 
@@ -147,16 +153,20 @@ def _f(v: Sequence[float]) -> str:
 @dataclass(frozen=True)
 class Shape:
     """One collision shape of a link, in the link frame. ``kind`` box: ``size`` = full extents (3);
-    cylinder / capsule (along the shape's z): ``size`` = (radius, length)."""
+    cylinder / capsule (along the shape's z): ``size`` = (radius, length); mesh: ``file`` an OBJ whose convex hull
+    is the shape (``size`` its bounding extents, for reference)."""
 
     kind: str
     center: tuple[float, ...]
     rpy: tuple[float, ...]
     size: tuple[float, ...]
+    file: str = ""
 
     def xml(self, tag: str) -> str:
         if self.kind == "box":
             geometry = f'<box size="{_f(self.size)}"/>'
+        elif self.kind == "mesh":
+            geometry = f'<mesh filename="{self.file}"/>'
         else:
             geometry = f'<{self.kind} radius="{self.size[0]:.9g}" length="{self.size[1]:.9g}"/>'
         return f'<{tag}><origin xyz="{_f(self.center)}" rpy="{_f(self.rpy)}"/><geometry>{geometry}</geometry></{tag}>'
@@ -222,8 +232,11 @@ def tool_shapes(payload: tuple[float, float, float] | None = None, tool: str = "
     tcp_offset_of(tool)
     if tool == "nozzle":
         hz = PRINT_HEAD_BODY[2]
-        nozzle = _cylinder((0, 0, hz + NOZZLE_LENGTH / 2), (0, 0, 1), NOZZLE_LENGTH, NOZZLE_RADIUS)
-        return {"print_head": _box((0, 0, hz / 2), PRINT_HEAD_BODY), "nozzle": nozzle}
+        body = NOZZLE_LENGTH - NOZZLE_CONE_LENGTH
+        nozzle = _cylinder((0, 0, hz + body / 2), (0, 0, 1), body, NOZZLE_RADIUS)
+        tip = Shape("mesh", (0.0, 0.0, hz + body + NOZZLE_CONE_LENGTH / 2), (0.0, 0.0, 0.0),
+                    (2 * NOZZLE_RADIUS, 2 * NOZZLE_RADIUS, NOZZLE_CONE_LENGTH), str(nozzle_tip_obj()))
+        return {"print_head": _box((0, 0, hz / 2), PRINT_HEAD_BODY), "nozzle": [*nozzle, tip]}
     fx, fz = FINGER_SIZE[0], FINGER_SIZE[2]
     out = {
         "gripper_body": _box((0, 0, GRIPPER_BODY[2] / 2), GRIPPER_BODY),
@@ -308,13 +321,41 @@ def link_frames(q: Joints, grip: float = 0.0, tool: str = "gripper") -> dict[str
     return out
 
 
+def cone_vertices(tip_radius: float, base_radius: float, length: float, sides: int = 24) -> np.ndarray:
+    """The vertices ``(2 * sides, 3)`` of a truncated cone along z, centred: the tip ring (``tip_radius``) at
+    ``z = +length / 2``, the base ring at ``-length / 2``; its convex hull is the solid."""
+    a = np.linspace(0.0, 2 * math.pi, sides, endpoint=False)
+    ring = np.column_stack([np.cos(a), np.sin(a)])
+    tip = np.column_stack([tip_radius * ring, np.full(sides, length / 2)])
+    base = np.column_stack([base_radius * ring, np.full(sides, -length / 2)])
+    return np.vstack([tip, base])
+
+
+def nozzle_tip_obj(directory: Path | None = None) -> Path:
+    """An OBJ of the nozzle's tip cone (:data:`NOZZLE_TIP_RADIUS` .. :data:`NOZZLE_RADIUS` over
+    :data:`NOZZLE_CONE_LENGTH`), written once into ``directory`` (default: the URDF cache)."""
+    v = cone_vertices(NOZZLE_TIP_RADIUS, NOZZLE_RADIUS, NOZZLE_CONE_LENGTH)
+    n = len(v) // 2
+    faces: list[tuple[int, ...]] = [(i + 1, (i + 1) % n + 1, (i + 1) % n + 1 + n) for i in range(n)]
+    faces += [(i + 1, (i + 1) % n + 1 + n, i + 1 + n) for i in range(n)]
+    faces += [tuple(range(n, 0, -1)), tuple(range(n + 1, 2 * n + 1))]
+    text = "".join(f"v {x:.9g} {y:.9g} {z:.9g}\n" for x, y, z in v)
+    text += "".join("f " + " ".join(str(k) for k in face) + "\n" for face in faces)
+    return _cached(text, "nozzle_tip", ".obj", directory)
+
+
 def urdf_path(spec: UR10Spec = UR10Spec(), directory: Path | None = None) -> Path:
     """Write the URDF (once per distinct spec) into ``directory`` (default: a temp cache) and return its path."""
-    text = urdf_text(spec)
+    return _cached(urdf_text(spec), "ur10", ".urdf", directory)
+
+
+def _cached(text: str, stem: str, suffix: str, directory: Path | None) -> Path:
+    """``text`` written once, atomically, as ``<stem>_<digest><suffix>`` into ``directory`` (default: a temp
+    cache shared by the processes of this machine); its path."""
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
     folder = directory or Path(tempfile.gettempdir()) / "deepbuilder-urdf"
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"ur10_{digest}.urdf"
+    path = folder / f"{stem}_{digest}{suffix}"
     if not path.exists():
         tmp = path.with_suffix(f".{digest}.tmp")
         tmp.write_text(text)
