@@ -10,7 +10,11 @@ branch that is collision-free, the case A home pose and UR's zero pose), so the 
 Deformation is ``rigid`` and the observation ``none`` here: neither changes where a random action lands, and the
 run is four times shorter.
 
-    .venv/bin/python bench/printing_action_share.py [--actions 3000]
+    .venv/bin/python bench/printing_action_share.py [--actions 3000] [--only joints|pose] [--default-centre]
+        [--clearance on|off|both]
+
+``--clearance both`` puts each row beside the same row without the sweep of the print tool along the tool path
+(``tool_clearance``): what the paper's printability alone calls printable but the nozzle could not print.
 """
 
 from __future__ import annotations
@@ -85,20 +89,31 @@ def main() -> None:
     ap.add_argument("--actions", type=int, default=3000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--only", choices=["joints", "pose"], default=None)
+    ap.add_argument("--default-centre", action="store_true", help="joints: the configured centre pose only")
+    ap.add_argument("--clearance", choices=["on", "off", "both"], default="on",
+                    help="tool_clearance (the print tool swept along the tool path): on, off (the paper) or both")
     args = ap.parse_args()
     base = PrintingConfig(material="rigid", encoder="none")
+    sweeps = {"on": (True,), "off": (False,), "both": (True, False)}[args.clearance]
     rows = []
     if args.only in (None, "joints"):
-        for name, centre in centre_candidates(base.field_center, 0.25).items():
+        centres = ({"default": base.centre_pose} if args.default_centre
+                   else centre_candidates(base.field_center, 0.25))
+        for name, centre in centres.items():
             for seed_on_table in (True, False):
-                cfg = base.model_copy(update={"centre_pose": centre, "seed_on_table": seed_on_table})
-                rows.append((f"joints {name}", seed_on_table, *run(cfg, args.actions, args.seed)))
-                print(_line(rows[-1]), flush=True)
+                for sweep in sweeps:
+                    cfg = base.model_copy(update={"centre_pose": centre, "seed_on_table": seed_on_table,
+                                                  "tool_clearance": sweep})
+                    rows.append((f"joints {name}{'' if sweep else ' no-sweep'}", seed_on_table,
+                                 *run(cfg, args.actions, args.seed)))
+                    print(_line(rows[-1]), flush=True)
     if args.only in (None, "pose"):
         for seed_on_table in (True, False):
-            cfg = base.model_copy(update={"action_mode": "pose", "seed_on_table": seed_on_table})
-            rows.append(("pose", seed_on_table, *run(cfg, args.actions, args.seed)))
-            print(_line(rows[-1]), flush=True)
+            for sweep in sweeps:
+                cfg = base.model_copy(update={"action_mode": "pose", "seed_on_table": seed_on_table,
+                                              "tool_clearance": sweep})
+                rows.append((f"pose{'' if sweep else ' no-sweep'}", seed_on_table, *run(cfg, args.actions, args.seed)))
+                print(_line(rows[-1]), flush=True)
     print(f"\n{args.actions} random actions per row, 30-action episodes, 1-3 initial blocks, seed {args.seed}")
     print("command: .venv/bin/python bench/printing_action_share.py " + " ".join(sys.argv[1:]))
 

@@ -22,8 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from geometry_service.lib.toolpath import ToolPath
 from simulation.sim.cell import Cell, CellSpec, CollisionResult
 from simulation.sim.pose_action import DOWN, PoseRange
+from simulation.sim.tool_sweep import SweepResult, ToolSweep
 from simulation.sim.ur10 import quat_from_matrix
 from simulation.sim.ur_ik import ik_nearest
 from simulation.worker.scenes.printing_spec import PrintingConfig
@@ -91,6 +93,8 @@ class PrintCell:
         self.rotation_span = math.radians(cfg.rotation_span_deg)
         self.mode: str = cfg.action_mode
         self.poses = pose_range(cfg)
+        self._sweep: ToolSweep | None = None
+        self._state: tuple[np.ndarray, np.ndarray] | None = None
 
     # -- actions ------------------------------------------------------------------------------------------
     def resolve(self, a: np.ndarray) -> ActionPose:
@@ -121,6 +125,16 @@ class PrintCell:
     def set_state_mesh(self, vertices: np.ndarray, faces: np.ndarray) -> None:
         """The structure as the obstacle of P1 and P2 (``vertices : (n, 3)``, ``faces : (m, 3)``), visible."""
         self.cell.set_dynamic_mesh(vertices, faces, rgba=(0.93, 0.55, 0.25, 1.0))
+        self._state = (np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64))
+
+    def sweep(self, path: ToolPath) -> SweepResult:
+        """The print tool swept along ``path`` against the state (as last set) and the table."""
+        if self._sweep is None:
+            self._sweep = ToolSweep(self.cell.client, self.cell.table)
+        bodies = self.cell.dynamic_bodies
+        if not bodies or self._state is None:
+            return self._sweep.check(path, None)
+        return self._sweep.check(path, bodies[0], *self._state)
 
     def close(self) -> None:
         self.cell.close()

@@ -211,3 +211,24 @@ def test_an_act_before_the_first_reset_acts_on_the_seed_zero_start(tmp_path: Pat
     s.close()
     assert info["height_before"] > 0 and info["observation"]["encoder"] == "cp1"
     assert len(info["observation"]["values"]) == 192
+
+
+def test_a_path_the_nozzle_cannot_follow_beside_a_taller_block_prints_nothing(tmp_path: Path) -> None:
+    """On the table 2 mm beside a block, its face aligned: printable by the paper's measure, but the nozzle's side
+    runs up the block's wall on the first layers. With ``tool_clearance`` (default) nothing prints; without, it does."""
+    for clearance in (True, False):
+        s = make(tmp_path / str(clearance), action_mode="pose", initial_blocks=(1, 1), tool_clearance=clearance)
+        s.reset(ResetArgs(seed=5))
+        frame = np.asarray(s.state(NoArgs())["blocks"][0]["frame"])
+        yaw = math.atan2(frame[1, 0], frame[0, 0])
+        yaw = (yaw + math.pi / 4) % (math.pi / 2) - math.pi / 4  # the cuboids repeat every 90 deg
+        x, y = frame[:2, 3] + (0.09 + 0.002) * np.array([math.cos(yaw), math.sin(yaw)])
+        info = s.act(ActArgs(action=print_action(s.cfg, float(x), float(y), 0.045 - 0.005, rotation=-yaw)))
+        s.close()
+        assert info["reachable"] and info["printability_reason"] == "ok"
+        if clearance:
+            assert not info["printable"] and info["toolpath_failed"] and info["segment_count"] == 0
+            assert info["tool_sweep"]["clear"] is False and info["tool_sweep"]["hit"] == "state"
+            assert info["tool_sweep"]["depth_m"] > 1e-3 and info["time_s"]["sweep"] > 0.0
+        else:
+            assert info["printable"] and info["segment_count"] == 1 and info["tool_sweep"] is None

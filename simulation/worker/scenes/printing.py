@@ -9,7 +9,10 @@ and ``pose`` modes; values outside are clipped and ``clipped`` says so). In orde
    ``reachable`` False. In pose mode an IK without a solution within the limits is unreachable too (``ik``).
 3. Printability of the candidate (a ``segment_size`` cuboid centred at the TCP, turned by the 7th value) on the
    support (:mod:`geometry_service.lib.printability`), the missing-corner segment, its tool path
-   (:mod:`geometry_service.lib.toolpath`; printable without a path: ``toolpath_failed``, nothing prints).
+   (:mod:`geometry_service.lib.toolpath`; printable without a path: ``toolpath_failed``, nothing prints), and
+   with ``tool_clearance`` the print tool swept along that path against the state and the table
+   (:mod:`simulation.sim.tool_sweep`, ``tool_sweep`` in the reply): a path it cannot follow is
+   ``toolpath_failed`` too, as the robot would run into what is there.
 4. Union into the structure, deformation (:mod:`simulation.sim.structure`, :mod:`simulation.sim.deformation`).
 5. Measures (height and covered area before/after and their gains, displacements, TCP-state distance, tilt,
    highest point), the SDF of the structure over the play volume and its encoding (``encoder``).
@@ -118,12 +121,12 @@ class PrintingScene(Scene):
             "tcp_tilt": tilt_of(tcp_quat), "rotation": pose.rotation,
             "collision": "none", "collision_hits": [], "reachable": False, "plan": {"solved": False},
             "printable": False, "printability_ratio": 0.0, "printability_reason": "not_evaluated",
-            "toolpath_failed": False, "toolpath": None, "segment_volume": 0.0,
+            "toolpath_failed": False, "toolpath": None, "tool_sweep": None, "segment_volume": 0.0,
             "segment_size": list(self.cfg.segment_size),
             "tcp_state_distance": self.structure.distance(tcp_pos),
         }
-        stages = dict.fromkeys(("ik", "check", "planning", "printability", "toolpath", "union", "measure", "sdf",
-                                "encode"), 0.0)
+        stages = dict.fromkeys(("ik", "check", "planning", "printability", "toolpath", "sweep", "union", "measure",
+                                "sdf", "encode"), 0.0)
         stages["ik"] = t[1] - t[0]
         if pose.joints is not None:
             self._last_q = pose.joints
@@ -265,9 +268,19 @@ class PrintingScene(Scene):
             info["printable"], info["toolpath_failed"] = False, True
             stages["toolpath"] = time.perf_counter() - t0
             return False
+        stages["toolpath"] = time.perf_counter() - t0
+        if self.cfg.tool_clearance:
+            t0 = time.perf_counter()
+            sweep = self.pcell.sweep(path)
+            info["tool_sweep"] = sweep.as_dict()
+            stages["sweep"] = time.perf_counter() - t0
+            if not sweep.clear:
+                log.info("the print tool meets the %s along the tool path (way point %d, %.1f mm deep)", sweep.hit,
+                         sweep.waypoint, 1000 * sweep.depth)
+                info["printable"], info["toolpath_failed"] = False, True
+                return False
         info["toolpath"] = _toolpath_dict(path, waypoints)
         info["segment_volume"] = result.segment_volume
-        stages["toolpath"] = time.perf_counter() - t0
         t0 = time.perf_counter()
         info.update(self.structure.add(result, path))
         stages["union"] = time.perf_counter() - t0

@@ -81,6 +81,9 @@ class PrintingConfig(SceneConfig):
     plan_connection_range: float = Field(default=3.0, ge=0.0, le=100.0, description="BiTRRT: trees closer than "
                                                                                     "this (rad) try to join")
     plan_direct_first: bool = Field(default=True, description="accept a collision-free straight joint segment")
+    tool_clearance: bool = Field(default=True, description="sweep the print tool (nozzle and head) along the tool "
+                                 "path against the state and the table: a path it cannot follow prints nothing "
+                                 "(toolpath_failed); false: the paper's printability measure alone")
     # -- pictures
     screenshots: bool = Field(default=False, description="save a PNG after every act in the session directory")
     screenshot_size: tuple[int, int] = Field(default=(256, 256), description="width, height")
