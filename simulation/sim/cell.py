@@ -214,6 +214,11 @@ class Cell:
     def dynamic_count(self) -> int:
         return len(self._dynamic)
 
+    @property
+    def dynamic_bodies(self) -> tuple[int, ...]:
+        """The pybullet bodies of the placed objects (one, the mesh, after :meth:`set_dynamic_mesh`)."""
+        return tuple(self._dynamic)
+
     # -- queries --------------------------------------------------------------------------------------------
     def set_joints(self, q: Joints) -> None:
         p.resetJointStatesMultiDof(self.robot, self.arm, [[float(v)] for v in q], physicsClientId=self.client)
@@ -225,6 +230,7 @@ class Cell:
         hits_self: list[str] = []
         hits_static: list[str] = []
         hits_dynamic: list[str] = []
+        dynamic_bodies: list[int] = []
         for pt in p.getContactPoints(bodyA=self.robot, physicsClientId=self.client):
             if pt[8] > -PENETRATION_TOL:
                 continue
@@ -234,12 +240,23 @@ class Cell:
                 hits_self.append("self:" + "/".join(names))
             elif other in self.static:
                 hits_static.append(self.static[other])
-            else:
+            elif other not in dynamic_bodies:
+                dynamic_bodies.append(other)
+        for other in dynamic_bodies:
+            if self._penetrates(other):
                 hits_dynamic.append(f"dynamic:{self._dynamic.index(other) if other in self._dynamic else other}")
         for cls, hits in (("self", hits_self), ("static", hits_static), ("dynamic", hits_dynamic)):
             if hits:
                 return CollisionResult(cls, tuple(sorted(set(hits))))
         return CollisionResult("none")
+
+    def _penetrates(self, body: int) -> bool:
+        """A contact with a placed object confirmed by a fresh distance query. The contact manifolds of
+        ``performCollisionDetection`` persist between checks, and against a triangle mesh they keep points from
+        earlier poses or report an edge's depth along its tilted normal: measured, a nozzle 0.1 mm clear of a printed
+        wall was reported 1.6 mm deep, one 0.5 mm above a block 2 mm deep."""
+        pts = p.getClosestPoints(self.robot, body, 0.0, physicsClientId=self.client)
+        return any(pt[8] <= -PENETRATION_TOL for pt in pts)
 
     def is_valid(self, q: Joints) -> bool:
         """True when ``q`` is collision-free (the planner's validity callback)."""
