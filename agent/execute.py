@@ -63,6 +63,12 @@ logger = logging.getLogger(__name__)
 #: env kwargs of a run that belong to the manager (dropped: execution runs the scene in this process)
 _HTTP_KWARGS = ("backend", "manager_url", "token", "session", "timeout_s")
 EXIT_STOPPED = 130
+#: P2's motion-check resolution when executing (a fraction of the planning box's diagonal: 0.0077 rad per check,
+#: finer than the sim backend's 8 ms control states at speed 0.5). Training's default, 0.003 (0.046 rad), lets a
+#: path through a gap between two checks: the sim backend found the nozzle 3-4 mm inside the structure on 2 of 61
+#: case B approaches. A finer resolution makes fewer actions reachable than in training; a config that sets
+#: ``plan_resolution`` keeps its own.
+EXECUTION_PLAN_RESOLUTION = 0.0005
 #: what other code imports from here (some defined in agent.execute_backends and agent.execute_motions)
 __all__ = ["EXIT_PAUSED", "EXIT_STOPPED", "LIFT_M", "PICK_DEPTH_M", "ROBOT_BACKENDS", "ExecuteOptions", "Executor",
            "Stopped", "execute", "make_env", "resume_options"]
@@ -137,6 +143,8 @@ def make_env(opts: ExecuteOptions, session_dir: Path) -> tuple[Any, str, dict[st
     else:
         env_id = CASES[opts.case or "a"].local_env
         kwargs = {"config": dict(opts.config)} if opts.config else {}
+    if "plan_resolution" not in (opts.config or {}):
+        kwargs["config"] = {**kwargs.get("config", {}), "plan_resolution": EXECUTION_PLAN_RESOLUTION}
     kwargs["session_dir"] = str(session_dir)
     kwargs["obs_noise_std"] = 0.0  # the sensed state as it is
     env = gym.make(env_id, **kwargs)

@@ -37,6 +37,10 @@ logger = logging.getLogger(__name__)
 
 #: how far the nozzle lifts after a print (m) before it goes home
 LIFT_M = 0.1
+#: longest tool-path move (m) between two solved way points of the print motion: the robot interpolates joints
+#: between them, and that strays from the straight move the scene swept clear (measured: 0.17 mm on a 29 mm move,
+#: 1.6 mm on an 86 mm one; at 20 mm about 0.1 mm)
+CARTESIAN_STEP_M = 0.02
 #: how far (m) the gripper goes down from home onto the block source to pick a block (the source's top lies
 #: ``CellSpec.source_clearance`` below the held block at home)
 PICK_DEPTH_M = 0.05
@@ -159,6 +163,9 @@ class ExecutorMotions(ExecutorRecord):
                                                      "extrude_length_m")}
         step["toolpath"]["extruding"] = int(np.count_nonzero(np.asarray(tp.get("extrude", []), dtype=bool)))
         ref = self.robot.joints() if not dry else np.asarray(step["plan"]["path"][-1], dtype=np.float64)
+        positions, extrude = densify(positions, np.asarray(tp.get("extrude", [True] * len(positions)), dtype=bool),
+                                     CARTESIAN_STEP_M)
+        step["toolpath"]["solved_waypoints"] = len(positions)
         qs = [ref]
         with self._timed(step, "build_s"):
             for i, pos in enumerate(positions):
@@ -190,8 +197,7 @@ class ExecutorMotions(ExecutorRecord):
             self._move(step, "print", traj)  # dry: no extruder
             return
         extrude_along(self.plc, lambda name, part, ext: self._move(step, name, part, extruding=ext), traj,
-                      np.vstack([dh_fk(ref, tcp_offset=self.tcp_offset)[:3, 3], positions]),
-                      np.asarray(tp.get("extrude", [True] * len(positions)), dtype=bool),
+                      np.vstack([dh_fk(ref, tcp_offset=self.tcp_offset)[:3, 3], positions]), extrude,
                       lambda part: float(time_trajectory(part, self.opts.speed, self.limits)[-1]))
 
     def _return_a(self, step: dict[str, Any], info: dict[str, Any]) -> None:
@@ -223,18 +229,18 @@ class ExecutorMotions(ExecutorRecord):
         return ik_nearest(tcp, self.tcp_offset, q, spec.planning_lower, spec.planning_upper)
 
     def _return_b(self, step: dict[str, Any]) -> None:
-        """Up by :data:`LIFT_M` (after a print the print motion ends there), then a path home planned in the scene's
-        cell (with the printed state)."""
+        """After a print (whose motion ends :data:`LIFT_M` above the segment) a path home planned in the scene's
+        cell with the printed state. Without one, back the way the nozzle came: the approach reversed (the state
+        is unchanged, so that path is still free; a lift from an action pose that touches the structure's side
+        may scrape into it, as the sim backend found once in 61 actions)."""
         q = self.robot.joints()
         if not step.get("printed"):
-            with self._timed(step, "build_s"):
-                q_lift = self._lifted(q)
-            if q_lift is None:
-                step["ended"] = "return: no IK solution to lift the nozzle"
+            back = np.asarray(step["plan"]["path"], dtype=np.float64)[::-1]
+            if float(np.max(np.abs(back[0] - q))) > 1e-3:
+                step["ended"] = "return: the robot is not at the end of its approach path"
                 return
-            if not self._move(step, "lift", np.stack([q, q_lift])):
-                return
-            q = q_lift
+            self._move(step, "return", np.vstack([q, back[1:]]))
+            return
         spec = self.cell_spec
         scene = self.scene_backend.scene
         with self._timed(step, "plan_s"):
@@ -244,3 +250,15 @@ class ExecutorMotions(ExecutorRecord):
             step["ended"] = "return: no path home from the lifted pose"
             return
         self._move(step, "return", np.asarray(plan["path"], dtype=np.float64)[::-1])
+
+
+def densify(positions: np.ndarray, extrude: np.ndarray, step: float) -> tuple[np.ndarray, np.ndarray]:
+    """The way points ``positions : (n, 3)`` with points inserted along every move longer than ``step`` (m), each
+    piece as long; ``extrude : (n,)`` (the move into way point i extrudes) carried over to the pieces."""
+    pts, flags = [positions[:1]], [extrude[:1]]
+    for i in range(1, len(positions)):
+        a, b = positions[i - 1], positions[i]
+        n = max(1, int(np.ceil(float(np.linalg.norm(b - a)) / step - 1e-9)))
+        pts.append(a + (b - a) * (np.arange(1, n + 1) / n)[:, None])
+        flags.append(np.full(n, extrude[i]))
+    return np.vstack(pts), np.concatenate(flags)

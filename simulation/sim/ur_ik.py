@@ -92,10 +92,11 @@ def _error(q: Joints, target: np.ndarray) -> float:
 
 
 def ik_ranked(tcp: np.ndarray, tcp_offset: float, reference: Joints, lower: Joints | None = None,
-              upper: Joints | None = None) -> list[np.ndarray]:
+              upper: Joints | None = None, *, first: bool = False) -> list[np.ndarray]:
     """Every solution ``(6,)`` for the TCP pose ``tcp : (4, 4)`` (``tcp_offset`` m beyond the flange along its z)
     that lies within ``[lower, upper]`` (each angle turned by a multiple of 2 pi, the same pose, to lie within the
-    limits and nearest its reference) and really lands on the pose, nearest to ``reference : (6,)`` first."""
+    limits and nearest its reference) and really lands on the pose, nearest to ``reference : (6,)`` first.
+    ``first``: only the nearest (the others are not verified)."""
     flange = np.asarray(tcp, dtype=np.float64) @ np.array(
         [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, -tcp_offset], [0, 0, 0, 1.0]])
     ref = np.asarray(reference, dtype=np.float64)
@@ -111,11 +112,17 @@ def ik_ranked(tcp: np.ndarray, tcp_offset: float, reference: Joints, lower: Join
         cost = np.where(allowed, (options - ref[:, None]) ** 2, math.inf)
         pick = np.argmin(cost, axis=1)
         ranked.append((float(cost[np.arange(6), pick].sum()), options[np.arange(6), pick]))
-    return [q for _, q in sorted(ranked, key=lambda item: item[0]) if _error(q, flange) < IK_TOLERANCE]
+    out = []
+    for _, q in sorted(ranked, key=lambda item: item[0]):
+        if _error(q, flange) < IK_TOLERANCE:
+            out.append(q)
+            if first:
+                break
+    return out
 
 
 def ik_nearest(tcp: np.ndarray, tcp_offset: float, reference: Joints, lower: Joints | None = None,
                upper: Joints | None = None) -> np.ndarray | None:
     """The solution of :func:`ik_ranked` nearest to ``reference``; None when no solution lies within the limits."""
-    ranked = ik_ranked(tcp, tcp_offset, reference, lower, upper)
+    ranked = ik_ranked(tcp, tcp_offset, reference, lower, upper, first=True)
     return ranked[0] if ranked else None

@@ -12,9 +12,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from agent.execute import ExecuteOptions, Executor, execute
+from agent.execute import EXECUTION_PLAN_RESOLUTION, ExecuteOptions, Executor, execute
+from agent.execute_motions import CARTESIAN_STEP_M
 from simulation.execution.sim import SimRobot
 from simulation.sim.cell import CellSpec
+from simulation.sim.printing_cell import action_at
+from simulation.sim.ur10 import NOZZLE_TCP_OFFSET, dh_fk
 from tests.support.print_poses import above_block
 
 HOME = np.asarray(CellSpec().home)
@@ -89,14 +92,52 @@ def test_case_b_prints_along_the_tool_path(tmp_path: Path) -> None:
     step = rec["episodes"][0]["actions"][0]
     assert step["status"] == "executed" and step["printed"], step
     assert [m["name"] for m in step["motions"]] == ["approach", "print", "return"]
-    # the Cartesian path: one way point per tool path way point, the start and the lift
-    assert step["motions"][1]["waypoints"] == step["toolpath"]["waypoints"] + 2
+    # the Cartesian path: the start, the tool path's way points (its long moves split into pieces of at most
+    # CARTESIAN_STEP_M, so that the joint interpolation keeps to the swept line) and the lift
+    assert step["motions"][1]["waypoints"] == step["toolpath"]["solved_waypoints"] + 2
+    assert step["toolpath"]["solved_waypoints"] > step["toolpath"]["waypoints"]
+    tcp = np.array([dh_fk(q, tcp_offset=NOZZLE_TCP_OFFSET)[:3, 3] for q in step["toolpath"]["joint_path"]])
+    assert np.linalg.norm(np.diff(tcp[1:-1], axis=0), axis=1).max() <= CARTESIAN_STEP_M + 1e-6
     assert step["sensed"]["segment_count"] == 1
     assert Path(rec["episodes"][0]["export"]).read_bytes()[:4] == b"glTF"
     assert Path(rec["episodes"][0]["export"]).with_suffix(".3dm").read_bytes()[:24] == b"3D Geometry File Format "
     for motion in step["motions"]:  # the trajectory as executed: from where it started to where the arm stands
         assert len(motion["executed"]) == motion["reached"] + 1
         np.testing.assert_allclose(motion["executed"][-1], motion["joints"], atol=1e-4)
+
+
+class AboveTheBlock(OnTheBlock):
+    """Case B: the nozzle 20 cm above the first block, where nothing prints."""
+
+    def predict(self, obs: Any, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        frame = np.asarray(self.ex.scene_backend.call("state", {})["blocks"][0]["frame"])
+        x, y, _ = frame[:3, 3]
+        return np.asarray(action_at(self.ex.scene_backend.scene.cfg, float(x), float(y), 0.3)), None
+
+
+def test_case_b_without_a_print_goes_back_the_way_it_came(tmp_path: Path) -> None:
+    """Nothing printed: the state is as the approach found it, so the approach reversed is the way home (a lift
+    from an action pose that touches the structure's side may scrape into it)."""
+    ex = Executor(ExecuteOptions(case="b", actions=1, out=str(tmp_path), config=PRINT_CFG), stdout=io.StringIO())
+    ex.policy = AboveTheBlock(ex)
+    assert ex.run() == 0
+    step = _record(tmp_path)["episodes"][0]["actions"][0]
+    assert step["status"] == "executed" and not step["printed"], step
+    assert [m["name"] for m in step["motions"]] == ["approach", "return"]
+    approach, back = (np.asarray(m["executed"]) for m in step["motions"])
+    np.testing.assert_allclose(back, approach[::-1], atol=1e-4)
+    np.testing.assert_allclose(back[-1], HOME, atol=1e-4)
+
+
+def test_execution_plans_finer_than_training(tmp_path: Path) -> None:
+    """P2 checks motions at EXECUTION_PLAN_RESOLUTION when executing, unless the run's config says otherwise."""
+    resolutions = []
+    for name, cfg in (("a", PRINT_CFG), ("b", {**PRINT_CFG, "plan_resolution": 0.002})):
+        ex = Executor(ExecuteOptions(case="b", actions=1, out=str(tmp_path / name), config=cfg), stdout=io.StringIO())
+        ex.env.reset(seed=0)
+        resolutions.append(ex.scene_backend.scene.cfg.plan_resolution)
+        ex.env.close()
+    assert resolutions == [EXECUTION_PLAN_RESOLUTION, 0.002] and EXECUTION_PLAN_RESOLUTION < 0.003
 
 
 def test_case_b_random_runs(tmp_path: Path) -> None:
@@ -217,7 +258,7 @@ def test_case_b_drives_the_extruder_through_the_gateway(tmp_path: Path) -> None:
     writes = [e["values"] for e in step["extruder"]["traffic"] if e["op"] == "write"]
     assert {"GVL.Stop": True} in writes and any(w.get("GVL.RunPositive") for w in writes)
     # the motions of the print together follow the whole tool path: start, its way points, the lift
-    assert sum(m["waypoints"] - 1 for m in step["motions"][1:-1]) + 1 == step["toolpath"]["waypoints"] + 2
+    assert sum(m["waypoints"] - 1 for m in step["motions"][1:-1]) + 1 == step["toolpath"]["solved_waypoints"] + 2
 
 
 def test_a_gateway_lost_mid_print_pauses_and_resume_finishes(tmp_path: Path) -> None:
