@@ -480,7 +480,8 @@ def _execute_parser(sub: Any) -> None:
                                   realtime=args.realtime, gateway=args.gateway, gateway_token=gateway_token,
                                   nozzle_temp=args.nozzle_temp, estop_var=args.plc_estop,
                                   heat_timeout_s=args.heat_timeout, robot_options=_robot_options(args.robot_option),
-                                  sense=args.sense)
+                                  sense=args.sense or args.depth_camera is not None,
+                                  depth_camera=args.depth_camera)
         token = args.token or os.environ.get("DEEPBUILDER_TOKEN")
         if opts.backend != "sim" and not token:
             raise SystemExit(f"expected DEEPBUILDER_TOKEN (or --token) for the {opts.backend} backend: it moves a "
@@ -526,6 +527,9 @@ def _execute_parser(sub: Any) -> None:
     x.add_argument("--sense", action="store_true", help="sim: read the simulated sensors after each action (case a: "
                    "the depth camera's height field; case b: AprilTags, ~1 s per view here) and record them beside "
                    "the scene's truth")
+    x.add_argument("--depth-camera", default=None, metavar="SPEC",
+                   help="case a on any backend: sense the height field from recording:PATH (.npz/.npy) or "
+                   "realsense:POSE_FILE (the camera's 4x4 world_from_camera, .npy or JSON); implies --sense")
     x.add_argument("--realtime", action="store_true", help="sim: move in (scaled) real time")
     x.add_argument("--config", default="{}", help="the scene's config as JSON (over the run's)")
     x.add_argument("--gateway", default=None, metavar="URL",

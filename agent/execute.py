@@ -105,8 +105,11 @@ class ExecuteOptions:
     #: the robot backend's options by name, values or their text (ros: host, port, namespace, joint_names; rtde:
     #: host, blend_m, grip_output, receive_only, ...: simulation.execution.ros.ROS_OPTIONS, rtde.RtdeOptions)
     robot_options: dict[str, Any] = field(default_factory=dict)
-    #: read the simulated sensors after each action (sim backend; case A depth camera, case B AprilTags)
+    #: read the sensors after each action (sim backend: case A depth camera, case B AprilTags; any backend: case
+    #: A's height field from ``depth_camera``)
     sense: bool = False
+    #: case A's real depth camera: "recording:PATH" or "realsense:POSE_FILE" (agent.execute_sensing.depth_camera)
+    depth_camera: str | None = None
 
 
 def resume_options(out: str | Path, *, gateway: str | None = None, gateway_token: str | None = None
@@ -169,8 +172,17 @@ class Executor(ExecutorMotions):
         if opts.backend not in ROBOT_BACKENDS:
             raise ValueError(f"expected a backend in {sorted(ROBOT_BACKENDS)}, got {opts.backend!r}")
         self.robot = robot if robot is not None else ROBOT_BACKENDS[opts.backend](self.case, opts)
-        if opts.sense and not isinstance(self.robot, SimRobot):
-            raise ValueError(f"expected the sim backend for --sense (simulated sensors), got {self.robot.name}")
+        self.depth_camera = None
+        if opts.depth_camera is not None:
+            if self.case.name != "a":
+                raise ValueError("expected --depth-camera with case a (the height field), got case b (its tags need "
+                                 "the sim backend's rendered views)")
+            from agent.execute_sensing import depth_camera
+
+            self.depth_camera = depth_camera(opts.depth_camera)
+        if opts.sense and not isinstance(self.robot, SimRobot) and self.depth_camera is None:
+            raise ValueError(f"expected the sim backend for --sense (simulated sensors), or --depth-camera for case "
+                             f"a, got the {self.robot.name} backend")
         self.confirm = opts.confirm if opts.confirm is not None else bool(self.robot.needs_token)
         self.stdin, self.stdout = stdin or sys.stdin, stdout or sys.stdout
         self.base = self.env.unwrapped

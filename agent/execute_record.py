@@ -100,6 +100,7 @@ class ExecutorRecord:
     plc: PlcSession | None
     #: the simulated sensors of ``--sense`` (built on the first sensing)
     _sensors: ExecutionSensors | None = None
+    depth_camera: Any = None  # case A's real depth camera (--depth-camera), None: the sim's
 
     # -- the record ---------------------------------------------------------------------------------------------
     def _write(self) -> None:
@@ -182,13 +183,12 @@ class ExecutorRecord:
         else:
             out = {"height": state.get("height_after"), "covered_area": state.get("covered_area_after"),
                    "segment_count": state.get("segment_count")}
-        if self.opts.sense:  # the simulated sensors against the scene's truth (agent.execute_sensing)
+        if self.opts.sense:  # the sensors against the scene's truth (agent.execute_sensing)
             from agent.execute_sensing import ExecutionSensors
-            from simulation.execution.sim import SimRobot
 
-            if self._sensors is None:
-                assert isinstance(self.robot, SimRobot)  # the Executor refuses --sense on another backend
-                self._sensors = ExecutionSensors(self.robot, self.scene_backend.scene, self.case.name)
+            if self._sensors is None:  # the Executor checked the backend / camera before anything moved
+                self._sensors = ExecutionSensors(self.robot, self.scene_backend.scene, self.case.name,
+                                                 self.depth_camera)
             pose = info.get("tcp_pose")  # the env's info: (x, y, z, qx, qy, qz, qw); a scene reply: a dict
             tcp = pose.get("position") if isinstance(pose, dict) else (list(pose[:3]) if pose else None)
             out.update(self._sensors.sense(state, tcp))

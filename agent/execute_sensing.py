@@ -9,19 +9,25 @@ robot's cell after each action, and the record sets what they sensed beside the 
   corners); the record gets the largest position and angle error against the structure's blocks, those no view
   saw, and the time. Slow here (about a second per view): opt-in.
 
-Only the ``sim`` backend has simulated sensors; a real cell's camera plugs in through
-:class:`simulation.sensing.depth.RealSenseCamera` or a recording
-(:class:`~simulation.sensing.depth.RecordedDepthCamera`), not wired to a real backend yet.
+Only the ``sim`` backend has simulated sensors. Case A's height field also reads a real depth camera on any
+backend (``--depth-camera``, :func:`depth_camera`): a RealSense (:class:`simulation.sensing.depth.RealSenseCamera`,
+mounted where a 4 x 4 ``world_from_camera`` file says) or a recording
+(:class:`~simulation.sensing.depth.RecordedDepthCamera`, one frame per reading); the record then compares what it saw
+with what the scene expects. Case B's tag reconstruction needs rendered views (sim only).
 """
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from simulation.execution.sim import SimRobot
+from simulation.sensing.depth import DepthCamera, RealSenseCamera, RecordedDepthCamera
+from simulation.sensing.errors import SensingError
 from simulation.sensing.heightfield import HeightFieldSensor
 from simulation.sim.heightfield import PlayField
 
@@ -29,11 +35,36 @@ from simulation.sim.heightfield import PlayField
 CELL_TOL_M = 0.01
 
 
-class ExecutionSensors:
-    """The simulated sensors of one run on a :class:`SimRobot` (``scene``: the executor's in-process scene)."""
+def depth_camera(spec: str) -> DepthCamera:
+    """The depth camera of ``--depth-camera``: ``recording:PATH`` (``.npz``/``.npy``, see
+    :class:`RecordedDepthCamera`) or ``realsense:POSE`` (``POSE`` a ``.npy`` or JSON file with the camera's 4 x 4
+    ``world_from_camera``; opened here, so that a missing ``pyrealsense2`` is said before any motion). Raises
+    ValueError with what was expected."""
+    kind, _, arg = spec.partition(":")
+    if not arg or kind not in ("recording", "realsense"):
+        raise ValueError(f"expected --depth-camera recording:PATH or realsense:POSE_FILE, got {spec!r}")
+    try:
+        if kind == "recording":
+            return RecordedDepthCamera(arg)
+        path = Path(arg)
+        pose = np.load(path) if path.suffix == ".npy" else np.asarray(json.loads(path.read_text()), dtype=float)
+        if pose.shape != (4, 4):
+            raise ValueError(f"expected a 4 x 4 world_from_camera in {arg}, got shape {pose.shape}")
+        camera = RealSenseCamera(pose)
+        camera.open()
+        return camera
+    except (OSError, SensingError) as exc:
+        raise ValueError(f"--depth-camera {spec}: {exc}") from exc
 
-    def __init__(self, robot: SimRobot, scene: Any, case: str) -> None:
-        self.robot, self.scene, self.case = robot, scene, case
+
+class ExecutionSensors:
+    """The sensors of one run (``scene``: the executor's in-process scene): the simulated ones in a
+    :class:`SimRobot`'s cell, or case A's height field from ``camera`` (any backend)."""
+
+    def __init__(self, robot: Any, scene: Any, case: str, camera: DepthCamera | None = None) -> None:
+        if camera is None and not isinstance(robot, SimRobot):
+            raise ValueError(f"expected the sim backend or a depth camera for sensing, got {robot.name}")
+        self.robot, self.scene, self.case, self.camera = robot, scene, case, camera
         self._height_field: HeightFieldSensor | None = None
 
     def sense(self, state: dict[str, Any], tcp_xyz: list[float] | None) -> dict[str, Any]:
@@ -46,13 +77,16 @@ class ExecutionSensors:
         if self._height_field is None:
             cfg = self.scene.cfg
             field = PlayField(center_xy=cfg.field_center, size_xy=cfg.field_size, cells=cfg.field_cells)
-            self._height_field = height_field_sensor(self.robot.cell.client, field)
+            self._height_field = (height_field_sensor(self.robot.cell.client, field) if self.camera is None
+                                  else HeightFieldSensor(field, self.camera))
         reading = self._height_field.sense()
         truth = np.asarray(state["height_field"], dtype=np.float64)
         error = np.abs(reading.heights - truth)  # NaN where no point was seen (occluded): wrong, not counted
         right = int(np.sum(error <= CELL_TOL_M))
         seen = error[np.isfinite(error)]
-        return {"depth": {"cells_right": right, "cells": int(truth.size), "unseen": int(truth.size - seen.size),
+        source = "sim" if self.camera is None else type(self.camera).__name__
+        return {"depth": {"source": source, "cells_right": right, "cells": int(truth.size),
+                          "unseen": int(truth.size - seen.size),
                           "searched": reading.searched,
                           "max_error_m": round(float(seen.max()), 5) if seen.size else None,
                           "time_s": round(reading.time_s, 4)}}

@@ -6,10 +6,13 @@ from __future__ import annotations
 import io
 import json
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
 
 from agent.execute import ExecuteOptions, Executor
+from simulation.sensing.depth import DepthFrame, PybulletDepthCamera, save_recording
 from tests.agent.test_execute import PRINT_CFG, OnTheBlock, Scripted, _robot_a
 from tests.support.poses import action_at
 
@@ -47,3 +50,59 @@ def test_sense_needs_the_sim_backend(tmp_path: Path) -> None:
         Executor(ExecuteOptions(case="a", actions=1, out=str(tmp_path), sense=True), NotSim(),  # type: ignore[arg-type]
                  stdout=io.StringIO())
     assert not (tmp_path / "record.json").exists()
+
+
+class StandIn:
+    """A stand-in for a real robot backend (no UR10 here): a sim robot behind an object that is no SimRobot, so
+    that the executor treats it as a real backend (no simulated sensors)."""
+
+    name, needs_token = "stand-in", False
+
+    def __init__(self) -> None:
+        self._robot = _robot_a()
+
+    def __getattr__(self, item: str) -> Any:
+        return getattr(self._robot, item)
+
+
+def test_case_a_height_field_from_a_recorded_depth_camera_on_a_real_backend(tmp_path: Path,
+                                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """Run 1 on sim records what its depth camera saw; run 2 on a backend without simulated sensors reads those
+    frames through ``depth_camera="recording:..."`` and senses the same height fields."""
+    actions = [action_at(-0.7, 0.0, 0.06), action_at(-0.7, 0.0, 0.14)]
+    frames: list[DepthFrame] = []
+    capture = PybulletDepthCamera.capture
+
+    def recording(self: PybulletDepthCamera) -> DepthFrame:
+        frames.append(capture(self))
+        return frames[-1]
+
+    monkeypatch.setattr(PybulletDepthCamera, "capture", recording)
+    sim = Executor(ExecuteOptions(case="a", actions=2, out=str(tmp_path / "sim"), sense=True), _robot_a(),
+                   stdout=io.StringIO())
+    sim.policy = Scripted(actions)
+    assert sim.run() == 0
+    monkeypatch.setattr(PybulletDepthCamera, "capture", capture)
+    path = save_recording(tmp_path / "depth.npz", frames)
+
+    real = Executor(ExecuteOptions(case="a", actions=2, out=str(tmp_path / "real"), sense=True,
+                                   depth_camera=f"recording:{path}"), StandIn(),  # type: ignore[arg-type]
+                    stdout=io.StringIO())
+    real.policy = Scripted(actions)
+    assert real.run() == 0
+    runs = [json.loads((tmp_path / n / "record.json").read_text())["episodes"][0] for n in ("sim", "real")]
+    got = [[s["sensed"]["depth"] for s in [{"sensed": e["start"]}, *e["actions"]]] for e in runs]
+    assert len(got[1]) == len(frames) == 3 and {d["source"] for d in got[1]} == {"RecordedDepthCamera"}
+    assert [d["cells_right"] for d in got[1]] == [d["cells_right"] for d in got[0]]
+    assert got[1][-1]["cells_right"] >= 142
+
+
+def test_depth_camera_is_refused_before_anything_moves(tmp_path: Path) -> None:
+    pose = tmp_path / "pose.json"
+    pose.write_text(json.dumps(np.eye(4).tolist()))
+    for spec, case, match in ((f"realsense:{pose}", "a", "pyrealsense2"), ("recording:/no/such.npz", "a", "no such"),
+                              ("usb:0", "a", "recording:PATH"), (f"realsense:{pose}", "b", "case a")):
+        with pytest.raises(ValueError, match=match):
+            Executor(ExecuteOptions(case=case, actions=1, out=str(tmp_path / "run"), sense=True,
+                                    depth_camera=spec), StandIn(), stdout=io.StringIO())  # type: ignore[arg-type]
+        assert not (tmp_path / "run" / "record.json").exists()
