@@ -130,6 +130,8 @@ class RayCluster:
     worker: Any
     options: Any
     data_root: Path
+    #: the node that joins mid-run (``test_node_loss...``), None before
+    joined: Any = None
 
 
 def _worker_pids(data_root: Path) -> list[int]:
@@ -279,6 +281,11 @@ def test_node_loss_mid_run_keeps_the_run_and_every_stored_transition(ray_cluster
         text = format_status(status)
         assert "actions/s" in text and all(s in text for s in venv.sessions)
 
+        # a node joins mid-run (4 free slots, more than the head's): the sessions placed again go there
+        joined = ray_cluster.cluster.add_node(num_cpus=1, object_store_memory=80 * MB)
+        ray_cluster.cluster.wait_for_nodes()
+        ray_cluster.joined = joined
+
         # the removed node: the non-head one, and whichever sessions run on it
         lost_node = ray_cluster.worker
         lost_id = lost_node.node_id
@@ -302,8 +309,11 @@ def test_node_loss_mid_run_keeps_the_run_and_every_stored_transition(ray_cluster
             assert end["node_lost"] == lost_id and end["done"] and end["TimeLimit.truncated"]
             assert end["worker_fault"] or end["instance_restarted"]
             assert rb.dones[end["pos"], i] == 1 and rb.timeouts[end["pos"], i] == 1  # a timeout, bootstrapped
-        # its sessions were placed again on the nodes left; the run went on there
+        # its sessions were placed again on the nodes left, the first on the one that joined (the most free slots);
+        # the run went on there
         assert {m["session"] for m in venv.moves} == {venv.sessions[i] for i in lost_envs}
+        assert venv.moves[0]["to"] == joined.node_id, venv.moves
+        assert joined.node_id in venv.nodes_in_use()
         assert lost_id not in venv.nodes_in_use() and lost_id in venv.dead_nodes
         assert rb.pos == before + after  # every vector step stored, none lost
         for key, values in stored.items():
@@ -323,6 +333,34 @@ def test_node_loss_mid_run_keeps_the_run_and_every_stored_transition(ray_cluster
         assert rows[lost_id]["sessions"] == [] and rows[lost_id]["manager"] is None
         on = {s["session"] for n_ in status["nodes"] if n_["node_id"] != lost_id for s in n_["sessions"]}
         assert set(venv.sessions) <= on
+    finally:
+        venv.close()
+
+
+def test_case_b_sessions_run_on_the_cluster(ray_cluster: RayCluster) -> None:
+    """The printing scene's HTTP env through the cluster (a small SDF and CP-1, so that it is quick): sessions on
+    more than one node, each step an observation of the env's space and a reward."""
+    from agent.cluster.nodes import ensure_managers
+    from agent.cluster.vec import ClusterVecEnv
+
+    opts = ray_cluster.options
+
+    def discover(exclude: frozenset[str]) -> list[ManagerInfo]:
+        infos = ensure_managers(None, opts, exclude=exclude, timeout_s=30.0)
+        _seen_managers.extend(infos)
+        return infos
+
+    config = {"action_mode": "pose", "initial_blocks": [1, 1], "encoder": "cp1", "sdf_shape": [16, 16, 16]}
+    venv = ClusterVecEnv("deepbuilder/Printing-v0", 3, {"config": config, "timeout_s": 60.0}, session="print",
+                         seed=5, discover=discover, token=TOKEN)
+    try:
+        assert len(venv.nodes_in_use()) >= 2, venv.assignment
+        obs = venv.reset()
+        rng = np.random.default_rng(1)
+        for _ in range(4):
+            obs, rewards, dones, infos = venv.step(rng.uniform(-1, 1, (3, 7)).astype(np.float32))
+            assert obs.shape == (3, *venv.observation_space.shape) and np.all(np.isfinite(rewards))
+            assert not any(i.get("worker_fault") for i in infos)
     finally:
         venv.close()
 
