@@ -1,4 +1,4 @@
-"""``deepbuilder cluster status`` and the ``--cluster`` options of ``deepbuilder train``.
+"""``deepbuilder cluster status|train-rllib`` and the ``--cluster`` options of ``deepbuilder train``.
 
 Light on purpose: the parser is built on every ``deepbuilder`` call, so ``ray`` is imported only when a
 cluster command runs. ``train --cluster ADDRESS`` keeps SB3 as the learner; only the vector env changes
@@ -24,6 +24,47 @@ def add_cluster_command(subparsers: Any) -> None:
                     "machine's config), ray://host:10001 (Ray Client) or host:port of the head's GCS")
     st.add_argument("--json", action="store_true", help="the status as JSON")
     st.set_defaults(fn=cmd_cluster_status)
+    rl = cs.add_parser("train-rllib", help="RLlib's SAC (a second learner; `deepbuilder train --cluster` is SB3's): "
+                       "env runners on the cluster's nodes, each env on its node's instance manager")
+    rl.add_argument("--address", default="auto", help="the Ray cluster (as for `cluster status`)")
+    rl.add_argument("--env", default="deepbuilder/BlockStacking-v0", help="an HTTP env id (agent.envs)")
+    rl.add_argument("--env-runners", type=int, default=2, help="RLlib env runners (one session each; 1 CPU each)")
+    rl.add_argument("--plays", type=int, default=3000, help="episodes' worth of actions to train for")
+    rl.add_argument("--out", default="runs/rllib-sac", help="progress.csv and the checkpoint")
+    rl.add_argument("--config", default="{}", help="the scene's config as JSON")
+    rl.add_argument("--seed", type=int, default=0)
+    rl.add_argument("--learning-starts", type=int, default=1000, help="env steps before the first update")
+    add_manager_args(rl)
+    rl.set_defaults(fn=cmd_cluster_train_rllib)
+
+
+def add_manager_args(parser: Any) -> None:
+    """Where each node's manager listens and how much it may hold (``train --cluster``, ``cluster train-rllib``)."""
+    parser.add_argument("--manager-host", default="127.0.0.1", help="where each node's manager listens: 127.0.0.1 "
+                        "(a one-machine cluster) or 'node' (the node's Ray address: a real cluster; needs a token)")
+    parser.add_argument("--node-max-instances", type=int, default=4, help="instance slots of each node's manager")
+    parser.add_argument("--node-memory-budget-mb", type=float, default=8192.0,
+                        help="memory budget of each node's workers (also bounded by the node's available memory)")
+
+
+def cmd_cluster_train_rllib(args: argparse.Namespace) -> int:
+    from agent.cluster.errors import ClusterUnreachable
+    from agent.cluster.nodes import ManagerOptions, ensure_managers
+    from agent.cluster.rllib import RllibSacConfig, train_sac
+
+    token = os.environ.get("DEEPBUILDER_TOKEN")
+    try:
+        options = ManagerOptions(host=args.manager_host, token=token, max_instances=args.node_max_instances,
+                                 memory_budget_mb=args.node_memory_budget_mb)
+        ensure_managers(args.address, options)
+    except (ClusterUnreachable, ValueError) as exc:
+        raise SystemExit(f"deepbuilder cluster train-rllib: {exc}") from None
+    env_kwargs = {"config": json.loads(args.config)} if args.config != "{}" else {}
+    summary = train_sac(RllibSacConfig(args.env, args.out, plays=args.plays, env_runners=args.env_runners,
+                                       env_kwargs=env_kwargs, token=token, seed=args.seed,
+                                       learning_starts=args.learning_starts))
+    print(json.dumps(summary, indent=2))
+    return 0
 
 
 def cmd_cluster_status(args: argparse.Namespace) -> int:
@@ -69,11 +110,7 @@ def add_train_cluster_args(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--cluster", metavar="ADDRESS", default=None, help="auto | ray://host:10001 | host:port: "
                    "start a manager on every node of that Ray cluster and place the --n-envs sessions on them by "
                    "free capacity (instead of --manager-url)")
-    g.add_argument("--manager-host", default="127.0.0.1", help="where each node's manager listens: 127.0.0.1 (a "
-                   "one-machine cluster) or 'node' (the node's Ray address: a real cluster; needs a token)")
-    g.add_argument("--node-max-instances", type=int, default=4, help="instance slots of each node's manager")
-    g.add_argument("--node-memory-budget-mb", type=float, default=8192.0,
-                   help="memory budget of each node's workers (also bounded by the node's available memory)")
+    add_manager_args(g)
 
 
 def cluster_config(args: argparse.Namespace) -> dict[str, Any] | None:

@@ -83,6 +83,10 @@ def test_options_refuse_a_reachable_manager_without_token() -> None:
     assert cluster_config(parser.parse_args([])) is None
     cfg = cluster_config(parser.parse_args(["--cluster", "auto", "--node-max-instances", "2"]))
     assert cfg == {"address": "auto", "host": "127.0.0.1", "max_instances": 2, "memory_budget_mb": 8192.0}
+    top = argparse.ArgumentParser()
+    add_cluster_command(top.add_subparsers(dest="cmd"))
+    rl = top.parse_args(["cluster", "train-rllib", "--env-runners", "3", "--node-max-instances", "2"])
+    assert (rl.env_runners, rl.node_max_instances, rl.plays, rl.env) == (3, 2, 3000, ENV_ID)
 
 
 def test_reaper_kills_a_manager_that_outlives_its_actor_and_ignores_sigterm() -> None:
@@ -358,11 +362,36 @@ def test_case_b_sessions_run_on_the_cluster(ray_cluster: RayCluster) -> None:
         obs = venv.reset()
         rng = np.random.default_rng(1)
         for _ in range(4):
-            obs, rewards, dones, infos = venv.step(rng.uniform(-1, 1, (3, 7)).astype(np.float32))
+            obs, rewards, _dones, infos = venv.step(rng.uniform(-1, 1, (3, 7)).astype(np.float32))
             assert obs.shape == (3, *venv.observation_space.shape) and np.all(np.isfinite(rewards))
             assert not any(i.get("worker_fault") for i in infos)
     finally:
         venv.close()
+
+
+def test_rllib_sac_trains_with_env_runners_on_every_node(ray_cluster: RayCluster, tmp_path: Path) -> None:
+    """RLlib's SAC (the second learner): its two env runners land on the two alive nodes (one CPU each, one CPU
+    per runner), each env on its own node's manager; a few gradient steps, a progress row per iteration, a
+    checkpoint. Tiny settings (batch 16, a 32 x 32 network) so that it fits the test budget."""
+    import json as json_
+
+    from agent.cluster.rllib import RllibSacConfig, train_sac
+
+    managers = _ensure(ray_cluster)
+    assert len(managers) == 2
+    cfg = RllibSacConfig(ENV_ID, str(tmp_path / "rllib"), plays=2, env_runners=2, env_kwargs={"timeout_s": 30.0},
+                         token=TOKEN, session="rllib", learning_starts=20, buffer_size=2000,
+                         overrides={"batch_size": 16, "net_arch": [32, 32], "steps_per_iteration": 20})
+    summary = train_sac(cfg)
+    assert summary["env_steps"] >= summary["target_steps"] == 40
+    rows = (tmp_path / "rllib" / "progress.csv").read_text().splitlines()
+    assert rows[0].startswith("iteration,env_steps") and len(rows) - 1 == summary["iterations"] >= 2
+    assert rows[-1].split(",")[4] not in ("", "None")  # a finite critic loss: it learned from the buffer
+    assert Path(summary["checkpoint"]).is_dir()
+    # each node's manager served one runner's session
+    for m in managers:
+        events = httpx.get(f"{m.url}/events", params={"limit": 10000}, timeout=10.0).json()["events"]
+        assert "rllib-" in json_.dumps(events), f"no RLlib session on node {m.node_id[:12]}"
 
 
 def test_a_killed_actor_takes_its_manager_with_it(ray_cluster: RayCluster) -> None:
