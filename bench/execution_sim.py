@@ -17,7 +17,7 @@ at a random offset (random 7-value actions seldom make a printable segment). Per
 that had the phase (an action P2 cannot reach has no motions); every action counts in ``total``.
 
     .venv/bin/python bench/execution_sim.py [--episodes-a 4] [--actions-a 8] [--episodes-b 3] [--actions-b 3]
-        [--overlap 0.005] [--seed 0] [--no-tool-clearance]
+        [--overlap 0.005] [--seed 0] [--segment 0.03] [--no-tool-clearance]
 """
 
 from __future__ import annotations
@@ -124,11 +124,14 @@ def main() -> None:
     ap.add_argument("--actions-b", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--overlap", type=float, default=0.005, help="case B: the candidate's bottom into the block (m)")
+    ap.add_argument("--segment", type=float, default=0.03, help="case B: the candidate's edge (m; the scene's "
+                    "default is 0.09, the bench's 0.03 so that more prints fit on two blocks)")
     ap.add_argument("--no-tool-clearance", action="store_true",
                     help="case B: the paper's printability alone (no sweep of the print tool along the tool path)")
     args = ap.parse_args()
     if args.no_tool_clearance:
         CASE_B_CFG["tool_clearance"] = False
+    CASE_B_CFG["segment_size"] = [args.segment] * 3
     logging.basicConfig(level=logging.WARNING)
     print("command: .venv/bin/python bench/execution_sim.py " + " ".join(sys.argv[1:]))
     print(f"sim backend, not real time, no PLC, speed 0.5; case A config {CASE_A_CFG}, case B config {CASE_B_CFG}")
