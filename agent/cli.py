@@ -211,6 +211,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             gamma=args.gamma,
             batch_size=args.batch_size,
             tau=args.tau,
+            sac_ent_coef=args.ent_coef,
             device=args.device,
             progress_bar=not args.no_progress,
         )
@@ -281,6 +282,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         env_kwargs=reachable(env_kwargs(args)) if args.env != LOCAL_ENV or config or args.reward else {},
         jobs=args.jobs,
         buffer_per_seed=args.buffer_per_seed,
+        sac_ent_coef=args.ent_coef,
     )
     report = write_report(cfg) if args.report_only else reproduce(cfg, progress=not args.no_progress)
     print(Path(cfg.out) / "report.md")
@@ -585,6 +587,8 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--gamma", type=float, default=None, help="discount " + case_default("gamma"))
     t.add_argument("--batch-size", type=int, default=None, help="minibatch size " + case_default("batch_size"))
     t.add_argument("--tau", type=float, default=None, help="target network update rate " + case_default("tau"))
+    t.add_argument("--ent-coef", default="auto", help="SAC/TQC/CrossQ entropy coefficient: auto (learned from 1.0; "
+                   "the paper's), auto_0.1 (learned from 0.1) or a fixed number")
     t.add_argument("--device", default="cpu", help="torch device of the sb3 backend")
     t.add_argument("--no-progress", action="store_true", help="no progress bar of plays")
     _env_args(t)
@@ -643,6 +647,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--eval-episodes", type=int, default=20, help="deterministic episodes per evaluation")
     r.add_argument("--random-episodes", type=int, default=100, help="episodes of the random baseline")
     r.add_argument("--jobs", type=int, default=2, help="runs at a time, each in its own process")
+    r.add_argument("--ent-coef", default="auto", help="SAC's entropy coefficient: auto (the paper's), auto_0.1 or a "
+                   "fixed number")
     r.add_argument("--buffer-per-seed", action="store_true",
                    help="pre-collect the random plays once per seed (default: one set for every run, as the paper)")
     r.add_argument("--out", default="runs/reproduce-case-a", help="the plan's folder")

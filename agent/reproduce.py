@@ -64,6 +64,8 @@ class ReproduceConfig:
     jobs: int = 2
     #: one set of random plays per seed (independent seeds; 5x the pre-collection) instead of one for all
     buffer_per_seed: bool = False
+    #: SAC's entropy coefficient (TrainConfig.sac_ent_coef); "auto" is the paper's (SB3's default)
+    sac_ent_coef: str = "auto"
 
     @property
     def seed_list(self) -> list[int]:
@@ -181,7 +183,8 @@ def train_one(cfg: ReproduceConfig, algo: str, seed: int) -> str:
     start = int(json.loads(state.read_text())["plays"]) if resume else 0
     tc = TrainConfig(algo=algo, backend=cfg.backend, run_dir=str(rd), env_id=cfg.env_id,  # type: ignore[arg-type]
                      env_kwargs=_env_kwargs(cfg, f"{algo}-s{seed}"), plays=cfg.plays, seed=seed,
-                     session=f"{algo}-s{seed}", buffer=str(buffer_path(cfg, seed)), progress_bar=False)
+                     session=f"{algo}-s{seed}", buffer=str(buffer_path(cfg, seed)), progress_bar=False,
+                     sac_ent_coef=cfg.sac_ent_coef)
     if start < cfg.plays:
         if start == 0 and 0 not in done:
             # the learner before any update: what the pre-collected plays alone give (the curve's first point)

@@ -97,6 +97,9 @@ class TrainConfig:
     sac_gradient_steps_per_action: float | None = None
     td3_actions_per_update: int | None = None
     td3_gradient_steps_per_update: int | None = None
+    #: SAC's (and TQC's, CrossQ's) entropy coefficient: "auto" (SB3's default, learned from 1.0 towards the target
+    #: entropy), "auto_0.1" (learned, from 0.1) or a fixed number as text ("0.05")
+    sac_ent_coef: str = "auto"
     td3_action_noise: float = 0.1
     td3_policy_delay: int = 2
     td3_target_policy_noise: float = 0.2
@@ -171,7 +174,7 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
     }
     cls = learners.algo_class(cfg.backend, cfg.algo)
     if cfg.algo == "sac":
-        return cls("MlpPolicy", venv, ent_coef="auto", **common)
+        return cls("MlpPolicy", venv, ent_coef=_ent_coef(cfg.sac_ent_coef), **common)
     if cfg.algo == "td3":
         n = int(np.prod(venv.action_space.shape))  # 6 joints in case A, 7 values in case B
         noise = NormalActionNoise(np.zeros(n), cfg.td3_action_noise * np.ones(n))
@@ -189,13 +192,27 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
         return cls(
             "MlpPolicy",
             venv,
-            ent_coef="auto",
+            ent_coef=_ent_coef(cfg.sac_ent_coef),
             top_quantiles_to_drop_per_net=cfg.tqc_top_quantiles_to_drop_per_net,
             **common,
         )
     # CrossQ: no target networks, hence no tau
     del common["tau"]
-    return cls("MlpPolicy", venv, ent_coef="auto", policy_delay=cfg.crossq_policy_delay, **common)
+    return cls("MlpPolicy", venv, ent_coef=_ent_coef(cfg.sac_ent_coef), policy_delay=cfg.crossq_policy_delay,
+               **common)
+
+
+def _ent_coef(value: str) -> str | float:
+    """SB3's ``ent_coef`` from :attr:`TrainConfig.sac_ent_coef`: "auto" / "auto_<init>" as they are, else a number."""
+    if value == "auto" or value.startswith("auto_"):
+        return value
+    try:
+        coef = float(value)
+    except ValueError:
+        raise ValueError(f"expected an entropy coefficient 'auto', 'auto_<init>' or a number, got {value!r}") from None
+    if not coef > 0:
+        raise ValueError(f"expected a positive entropy coefficient, got {value!r}")
+    return coef
 
 
 def _next_segment(run_dir: Path) -> Path:

@@ -45,6 +45,26 @@ def test_paper_defaults() -> None:
     assert _schedule(TrainConfig(algo="td3", n_envs=2)) == (400, 500)
 
 
+def test_sac_entropy_coefficient_choices() -> None:
+    """The paper's learned coefficient from 1.0 (SB3's "auto"), learned from another start, or fixed."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    venv = DummyVecEnv([lambda: gym.make("deepbuilder/BlockStackingLocal-v0")])
+    try:
+        auto, start, fixed = (build_model(TrainConfig(algo="sac", plays=10, sac_ent_coef=c), venv)
+                              for c in ("auto", "auto_0.1", "0.05"))
+        for bad in ("-1", "lots"):
+            with pytest.raises(ValueError, match="entropy coefficient"):
+                build_model(TrainConfig(algo="sac", plays=10, sac_ent_coef=bad), venv)
+    finally:
+        venv.close()
+    assert float(torch.exp(auto.log_ent_coef.detach())) == pytest.approx(1.0)
+    assert float(torch.exp(start.log_ent_coef.detach())) == pytest.approx(0.1)
+    assert fixed.log_ent_coef is None and float(fixed.ent_coef_tensor) == pytest.approx(0.05)
+
+
 def test_precollect_train_resume_eval_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     buf = tmp_path / "random.npz"
     assert main(["--log-level", "WARNING", "precollect", "--local", "--plays", "4", "--n-envs", "2", "--out", str(buf),
