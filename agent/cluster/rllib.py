@@ -68,6 +68,9 @@ class RllibSacConfig:
     seed: int = 0
     learning_starts: int = 1000
     buffer_size: int = 1_000_000
+    #: env steps sampled per RLlib iteration (one progress row each)
+    steps_per_iteration: int = 200
+    #: the paper's settings replaced by name (``learning_rate``, ``net_arch``, ``gamma``, ``batch_size``, ``tau``, ...)
     overrides: dict[str, Any] = field(default_factory=dict)
 
 
@@ -87,7 +90,7 @@ def build_sac(cfg: RllibSacConfig) -> Any:
         .environment(ENV_NAME, env_config={"env_id": cfg.env_id, "env_kwargs": cfg.env_kwargs, "token": cfg.token,
                                            "session": cfg.session})
         .env_runners(num_env_runners=cfg.env_runners, num_envs_per_env_runner=1, rollout_fragment_length=1,
-                     num_cpus_per_env_runner=int(paper.get("cpus_per_env_runner", 1)))
+                     num_cpus_per_env_runner=1)
         .training(actor_lr=lr, critic_lr=lr, alpha_lr=lr, gamma=float(paper["gamma"]), tau=float(paper["tau"]),
                   train_batch_size_per_learner=int(paper["batch_size"]),
                   training_intensity=float(paper["sac_gradient_steps_per_action"]) * int(paper["batch_size"]),
@@ -95,7 +98,7 @@ def build_sac(cfg: RllibSacConfig) -> Any:
                   replay_buffer_config={"type": "PrioritizedEpisodeReplayBuffer", "capacity": cfg.buffer_size,
                                         "alpha": 0.0, "beta": 0.0})  # uniform, as SB3's buffer
         .rl_module(model_config={"fcnet_hiddens": list(paper["net_arch"]), "fcnet_activation": "relu"})
-        .reporting(min_sample_timesteps_per_iteration=int(paper.get("steps_per_iteration", 200)),
+        .reporting(min_sample_timesteps_per_iteration=cfg.steps_per_iteration,
                    min_time_s_per_iteration=0)
         .debugging(seed=cfg.seed)
     )

@@ -381,7 +381,7 @@ def test_rllib_sac_trains_with_env_runners_on_every_node(ray_cluster: RayCluster
     assert len(managers) == 2
     cfg = RllibSacConfig(ENV_ID, str(tmp_path / "rllib"), plays=2, env_runners=2, env_kwargs={"timeout_s": 30.0},
                          token=TOKEN, session="rllib", learning_starts=20, buffer_size=2000,
-                         overrides={"batch_size": 16, "net_arch": [32, 32], "steps_per_iteration": 20})
+                         steps_per_iteration=20, overrides={"batch_size": 16, "net_arch": [32, 32]})
     summary = train_sac(cfg)
     assert summary["env_steps"] >= summary["target_steps"] == 40
     rows = (tmp_path / "rllib" / "progress.csv").read_text().splitlines()
