@@ -27,13 +27,12 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pybullet as p
 from scipy.spatial.transform import Rotation
 
 from simulation.sensing.apriltags import _project
 from simulation.sensing.depth import PybulletDepthCamera, look_at, render_depth_rgb, tiny_renderer_intrinsics
 from simulation.sensing.heightfield import HeightFieldSensor
-from simulation.sensing.sim_sensors import SimTagSensor
+from simulation.sensing.sim_sensors import SimTagSensor, drop_agent_like_blocks
 from simulation.sensing.tagscene import UNIT_CORNERS, discovery_path
 from simulation.sim import world
 from simulation.sim.heightfield import height_field
@@ -50,14 +49,7 @@ def case_a(scenes: int, drops: int) -> None:
             camera = PybulletDepthCamera(c)
             sensor = HeightFieldSensor(f, camera)
             sensor.sense()  # the empty field fills the cache, as after a reset
-            rng = np.random.default_rng(seed)
-            for k in range(3):
-                q = p.getQuaternionFromEuler([0.0, 0.0, 0.2 * k])
-                scene.blocks.append(world.create_block(c, scene.block_spec, [-0.7 + 0.005 * k, 0, 0.04 + 0.081 * k], q))
-            for k in range(drops):
-                x, y = np.asarray(f.center_xy) + rng.uniform(-0.4, 0.4, 2)
-                q = p.getQuaternionFromEuler([0.0, 0.0, float(rng.uniform(-3, 3))])
-                scene.blocks.append(world.create_block(c, scene.block_spec, [float(x), float(y), 0.35 + 0.1 * k], q))
+            drop_agent_like_blocks(scene, np.random.default_rng(seed), drops, tower=3)
             world.step_until_rest(c, scene.blocks, max_steps=3000)
             truth = height_field(c, f, ignore=scene.arm.ids)
             t0 = time.perf_counter()

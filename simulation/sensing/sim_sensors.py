@@ -15,7 +15,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -50,6 +50,24 @@ def height_field_sensor(client: int, field: PlayField, *, height_above: float = 
     cam = PybulletDepthCamera(client, center=field.center_xy, table_z=field.table_z, height_above=height_above,
                               view_size=view_size, width=width, height=height)
     return HeightFieldSensor(field, cam)
+
+
+def drop_agent_like_blocks(scene: Any, rng: np.random.Generator, drops: int = 5, tower: int = 3) -> None:
+    """Case A's scene (a ``BlockStackingScene`` just reset) as an agent builds it, for the sensing tests and bench:
+    a ``tower`` of blocks near the field's centre, each turned a little, and ``drops`` blocks released above random
+    points of the field; not yet settled (``world.step_until_rest`` next)."""
+    import pybullet as p
+
+    from simulation.sim import world
+
+    c, f = scene.client, scene.field
+    for k in range(tower):
+        quat = p.getQuaternionFromEuler([0.0, 0.0, 0.2 * k])
+        scene.blocks.append(world.create_block(c, scene.block_spec, [-0.7 + 0.005 * k, 0.0, 0.04 + 0.081 * k], quat))
+    for k in range(drops):
+        x, y = np.asarray(f.center_xy) + rng.uniform(-0.4, 0.4, 2)
+        quat = p.getQuaternionFromEuler([0.0, 0.0, float(rng.uniform(-3, 3))])
+        scene.blocks.append(world.create_block(c, scene.block_spec, [float(x), float(y), 0.35 + 0.1 * k], quat))
 
 
 def blocks_from_structure(structure: Structure) -> list[tuple[str, tuple[float, float, float], np.ndarray]]:

@@ -9,7 +9,6 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
 import pytest
 
 from simulation.sensing.depth import (
@@ -23,6 +22,7 @@ from simulation.sensing.depth import (
 )
 from simulation.sensing.errors import SensingError, SensorUnavailable
 from simulation.sensing.heightfield import HeightFieldSensor
+from simulation.sensing.sim_sensors import drop_agent_like_blocks
 from simulation.sim import world
 from simulation.sim.heightfield import PlayField, height_field
 from simulation.worker.scenes.block_stacking import BlockStackingConfig, BlockStackingScene, ResetArgs
@@ -41,17 +41,9 @@ def build(scene: BlockStackingScene, seed: int, drops: int = 5, tower: int = 3) 
     """A world like one an agent builds: a tower near the field's centre and ``drops`` blocks dropped at random
     over the field, settled; returns the ray-cast truth ``(12, 12)``."""
     scene.reset(ResetArgs(seed=seed))
-    rng = np.random.default_rng(seed)
-    c, f = scene.client, scene.field
-    for k in range(tower):
-        quat = p.getQuaternionFromEuler([0.0, 0.0, 0.2 * k])
-        scene.blocks.append(world.create_block(c, scene.block_spec, [-0.7 + 0.005 * k, 0.0, 0.04 + 0.081 * k], quat))
-    for k in range(drops):
-        x, y = np.asarray(f.center_xy) + rng.uniform(-0.4, 0.4, 2)
-        quat = p.getQuaternionFromEuler([0.0, 0.0, float(rng.uniform(-3, 3))])
-        scene.blocks.append(world.create_block(c, scene.block_spec, [float(x), float(y), 0.35 + 0.1 * k], quat))
-    assert world.step_until_rest(c, scene.blocks, max_steps=3000).rested
-    return height_field(c, f, ignore=scene.arm.ids)
+    drop_agent_like_blocks(scene, np.random.default_rng(seed), drops, tower)
+    assert world.step_until_rest(scene.client, scene.blocks, max_steps=3000).rested
+    return height_field(scene.client, scene.field, ignore=scene.arm.ids)
 
 
 def test_unprojection_finds_block_tops_where_they_stand(scene: BlockStackingScene) -> None:
