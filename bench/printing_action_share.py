@@ -57,8 +57,13 @@ def centre_candidates(field: tuple[float, float], height: float) -> dict[str, tu
     return out
 
 
+#: the tool sweep's time (ms) of every swept candidate of the last :func:`run` (``tool_clearance`` rows)
+SWEEP_MS: list[float] = []
+
+
 def run(cfg: PrintingConfig, actions: int, seed: int) -> tuple[collections.Counter[str], float]:
     rng = np.random.default_rng(seed)
+    SWEEP_MS.clear()
     with tempfile.TemporaryDirectory() as tmp:
         scene = PrintingScene(cfg, Path(tmp))
         outcomes: collections.Counter[str] = collections.Counter()
@@ -67,6 +72,8 @@ def run(cfg: PrintingConfig, actions: int, seed: int) -> tuple[collections.Count
             if k % 30 == 0:
                 scene.reset(ResetArgs(seed=seed * 100_003 + k))
             info = scene.act(ActArgs(action=rng.uniform(-1, 1, 7).tolist()))
+            if info.get("tool_sweep") is not None:
+                SWEEP_MS.append(1e3 * info["time_s"]["sweep"])
             if not info["ik"]:
                 outcomes["ik_failed"] += 1
             elif info["collision"] != "none":
@@ -124,8 +131,10 @@ def _line(row: tuple) -> str:
     share = outcomes["printed"] / n
     lo, hi = _wilson(outcomes["printed"], n)
     rest = ", ".join(f"{k} {v / n:.1%}" for k, v in outcomes.most_common() if k != "printed")
+    sweep = (f" | sweep of {len(SWEEP_MS)} candidates: p50 {np.median(SWEEP_MS):.1f} ms, mean "
+             f"{np.mean(SWEEP_MS):.1f} ms" if SWEEP_MS else "")
     return (f"{name:<22} seed_on_table={seed_on_table!s:<5} printed {share:6.2%} (95% {lo:.2%}-{hi:.2%}) "
-            f"{per_action * 1e3:5.1f} ms/action | {rest}")
+            f"{per_action * 1e3:5.1f} ms/action | {rest}{sweep}")
 
 
 def _wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
