@@ -47,21 +47,30 @@ def height_field(client: int, field: PlayField, *, ignore: Iterable[int] = (), m
     hits one of their links is cast again from just below that link's bounding box, up to
     ``max_passes`` times.
     """
+    heights = heights_at(client, field.cell_centers().reshape(-1, 2), table_z=field.table_z,
+                         ray_height=field.ray_height, ignore=ignore, max_passes=max_passes)
+    return heights.reshape(field.cells)
+
+
+def heights_at(client: int, xy: np.ndarray, *, table_z: float = 0.0, ray_height: float = 3.0,
+               ignore: Iterable[int] = (), max_passes: int = 4) -> np.ndarray:
+    """Return ``heights : (n,) float64``, the height above ``table_z`` of the highest surface under each point
+    ``xy : (n, 2) float`` (0 where a ray hits nothing but ignored bodies; bodies in ``ignore`` are looked
+    through as in :func:`height_field`)."""
     ignored = set(ignore)
-    centers = field.cell_centers().reshape(-1, 2)
-    n = len(centers)
-    top = field.table_z + field.ray_height
-    bottom = field.table_z - 0.01
+    n = len(xy)
+    top = table_z + ray_height
+    bottom = table_z - 0.01
     # plain Python lists from here: per-element numpy access cost more than the ray casts (measured)
-    xy = centers.tolist()
+    pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2).tolist()
     start_z = [top] * n
     heights = [0.0] * n
     todo = list(range(n))
     for _ in range(max_passes):
         if not todo:
             break
-        froms = [(xy[k][0], xy[k][1], start_z[k]) for k in todo]
-        tos = [(xy[k][0], xy[k][1], bottom) for k in todo]
+        froms = [(pts[k][0], pts[k][1], start_z[k]) for k in todo]
+        tos = [(pts[k][0], pts[k][1], bottom) for k in todo]
         hits = p.rayTestBatch(froms, tos, physicsClientId=client)
         again = []
         for k, hit in zip(todo, hits, strict=True):
@@ -73,7 +82,7 @@ def height_field(client: int, field: PlayField, *, ignore: Iterable[int] = (), m
                 start_z[k] = min(z, aabb_min[2]) - 1e-4
                 again.append(k)
                 continue
-            h = z - field.table_z
+            h = z - table_z
             heights[k] = h if h > 0.0 else 0.0
         todo = again
-    return np.array(heights).reshape(field.cells)
+    return np.array(heights, dtype=np.float64)

@@ -1,11 +1,13 @@
 """Pose actions: a normalised action -> a TCP pose over the play field (both cases' ``pose`` action mode).
 
 Six values in [-1, 1] (callers clip): ``a[0:2]`` the TCP's x, y over the play field (``-1`` / ``+1`` its edges),
-``a[2]`` its height over ``z_range``, ``a[3:5]`` the tool's lean (a vector on the unit disc: tilt =
-``max_tilt * min(1, |(a3, a4)|)`` towards the horizontal direction ``atan2(a4, a3)``), ``a[5]`` the yaw about the
-vertical (``yaw_span`` per unit). At zero lean the tool points straight down (TCP z = -world z, TCP x = world x at
-zero yaw). The joints come from the closed-form IK (:func:`simulation.sim.ur_ik.ik_nearest`): a pose no branch
-reaches within the joint limits is unreachable, which the scenes answer as they answer an unreachable plan.
+``a[2]`` its height over ``z_range``, ``a[3:5]`` the tool's lean (a vector on the unit disc: tilt = ``max_tilt *
+min(1, |(a3, a4)|)`` towards the horizontal direction ``atan2(a4, a3)``), ``a[5]`` the yaw about the vertical
+(``yaw_span`` per unit); ``a[2]`` may instead be read as a clearance over what lies under the held block
+(:func:`held_box_extent`; case A's ``pose_height="structure"``). At zero lean the tool points straight down (TCP z =
+-world z, TCP x = world x at zero yaw). The joints come from the closed-form IK
+(:func:`simulation.sim.ur_ik.ik_nearest`): a pose no branch reaches within the joint limits is unreachable, which
+the scenes answer as they answer an unreachable plan.
 """
 
 from __future__ import annotations
@@ -57,3 +59,15 @@ class PoseRange:
         (fx, fy), (sx, sy) = self.field_center, self.field_size
         z0, z1 = self.z_range
         return [(x - fx) / (sx / 2), (y - fy) / (sy / 2), 2 * (z - z0) / (z1 - z0) - 1, 0.0, 0.0, 0.0]
+
+
+def held_box_extent(rotation: np.ndarray, size: tuple[float, float, float], samples: int = 5
+                    ) -> tuple[np.ndarray, float]:
+    """Where a box of ``size : (3,)`` (m) held centred at the TCP with ``rotation : (3, 3)`` reaches: ``xy :
+    (samples**2, 2)``, points over its horizontal bounding rectangle relative to the TCP (corners and edges
+    included), and the height of its lowest corner relative to the TCP (m, <= 0)."""
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
+    corners = (signs * (0.5 * np.asarray(size, dtype=np.float64))) @ np.asarray(rotation).T
+    lo, hi = corners[:, :2].min(axis=0), corners[:, :2].max(axis=0)
+    gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], samples), np.linspace(lo[1], hi[1], samples), indexing="ij")
+    return np.stack([gx.ravel(), gy.ravel()], axis=-1), float(corners[:, 2].min())

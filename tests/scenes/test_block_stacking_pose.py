@@ -79,8 +79,55 @@ def test_random_pose_actions_mostly_drop_and_corners_are_safe(scene: BlockStacki
         assert isinstance(info["reachable"], bool)
 
 
+def test_structure_height_drops_just_above_what_is_there(tmp_path) -> None:
+    """pose_height=structure: one constant action stacks, each drop the clearance above the last block's top (the
+    TCP rises by one block per drop); off the stack, the same height value drops onto the table."""
+    cfg = BlockStackingConfig(action_mode="pose", pose_height="structure", pose_clearance_range=(0.01, 0.21))
+    scene = BlockStackingScene(cfg, tmp_path)
+    try:
+        scene.reset(ResetArgs(seed=1))
+        half = cfg.block_size[2] / 2
+        zs = []
+        for k in range(4):
+            info = scene.act(ActArgs(action=[0.2, -0.3, -1.0, 0.0, 0.0, 0.0]))  # clearance 0.01 m
+            assert info["reachable"] and info["grew"] and info["stack_blocks"] == k + 1, info["collision_hits"]
+            zs.append(info["tcp_pose"]["position"][2])
+        assert zs[0] == pytest.approx(half + 0.01, abs=1e-4)
+        assert np.diff(zs) == pytest.approx([cfg.block_size[2]] * 3, abs=0.004)
+        # the middle of the range (0.11 m) over the table beside the stack: a new stack of one
+        info = scene.act(ActArgs(action=[-0.6, 0.6, 0.0, 0.0, 0.0, 0.0]))
+        assert info["tcp_pose"]["position"][2] == pytest.approx(half + 0.11, abs=1e-4)
+        assert info["dropped"] and info["stack_blocks"] == 4
+        # a lean: the lowest corner, not the centre, keeps the clearance over the stack's top
+        info = scene.act(ActArgs(action=[0.2, -0.3, -1.0, 0.6, 0.0, 0.0]))
+        top = zs[-1] - 0.01 + half  # the fourth block's top: it fell its clearance
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+        rot = scene.poses.tcp(np.array([0.2, -0.3, -1.0, 0.6, 0.0, 0.0]))[:3, :3]
+        corners = rot @ (signs * np.array(cfg.block_size) / 2).T
+        lowest = info["tcp_pose"]["position"][2] + corners[2].min()
+        assert lowest == pytest.approx(top + 0.01, abs=0.004)
+    finally:
+        scene.close()
+
+
+def test_structure_height_corners_and_edges_are_safe(tmp_path) -> None:
+    """The corners of the action box in structure mode, over an empty field and beside blocks: every act answers."""
+    scene = BlockStackingScene(BlockStackingConfig(action_mode="pose", pose_height="structure"), tmp_path)
+    try:
+        scene.reset(ResetArgs(seed=2))
+        for corner in ([1.0] * 6, [-1.0] * 6, [1, -1, 1, -1, 1, -1], [-1, 1, -1, 1, -1, 1], [1, 1, -1, 0, 0, 0]):
+            info = scene.act(ActArgs(action=[float(v) for v in corner]))
+            assert isinstance(info["reachable"], bool) and info["block_count"] <= scene.actions
+    finally:
+        scene.close()
+
+
 def test_pose_range_is_validated() -> None:
     with pytest.raises(ValidationError, match="pose_z_range"):
         BlockStackingConfig(action_mode="pose", pose_z_range=(0.5, 0.2))
     with pytest.raises(ValidationError):
         BlockStackingConfig(action_mode="cartesian")  # type: ignore[arg-type]
+    with pytest.raises(ValidationError, match="pose_clearance_range"):
+        BlockStackingConfig(action_mode="pose", pose_height="structure", pose_clearance_range=(0.2, 0.1))
+    with pytest.raises(ValidationError):
+        BlockStackingConfig(pose_height="above")  # type: ignore[arg-type]

@@ -3,7 +3,9 @@
 One ``act`` answers one action: 6 joint angles normalised to [-1, 1] (axes 1-2 span +-90 deg, axes 3-6
 +-180 deg; values outside are clipped and ``clipped`` says so). With ``action_mode="pose"`` the 6 values are a TCP
 pose over the play field instead (:mod:`simulation.sim.pose_action`), solved by the closed-form IK nearest home
-within the same joint limits; a pose without a solution is unreachable (``ik`` False). In order, as in the paper:
+within the same joint limits; a pose without a solution is unreachable (``ik`` False). With ``pose_height=
+"structure"`` the height value is the held block's clearance above whatever lies under it (a drop "just above
+what is there", at any stack height). In order, as in the paper:
 
 1. P1: collision check of the action pose holding a block (:class:`simulation.sim.cell.Cell`), classed
    ``self`` / ``static`` / ``dynamic`` / ``none``; a collision ends the action.
@@ -43,8 +45,8 @@ from simulation.sim import world
 from simulation.sim.arm_bodies import ArmBodies
 from simulation.sim.cell import Cell, CellSpec, CollisionResult
 from simulation.sim.drop import fall_until_near
-from simulation.sim.heightfield import PlayField, height_field
-from simulation.sim.pose_action import PoseRange
+from simulation.sim.heightfield import PlayField, height_field, heights_at
+from simulation.sim.pose_action import PoseRange, held_box_extent
 from simulation.sim.render import Camera, render_rgb, save_png
 from simulation.sim.stacks import StackMeasure, measure_stacks
 from simulation.sim.ur10 import quat_from_matrix
@@ -235,6 +237,8 @@ class BlockStackingScene(Scene):
             q = a * ACTION_SPAN
             return q, self.cell.tcp_pose(q), self.cell.check(q)
         tcp = self.poses.tcp(a)
+        if self.cfg.pose_height == "structure":
+            tcp[2, 3] = self._over_structure(tcp, float(a[2]))
         s = self.cell_spec
         branches = ik_ranked(tcp, self.cell.tcp_offset, s.home, s.planning_lower, s.planning_upper)
         first: tuple[np.ndarray, CollisionResult] | None = None
@@ -244,6 +248,15 @@ class BlockStackingScene(Scene):
                 return q, tcp, res
             first = first or (q, res)
         return (first[0], tcp, first[1]) if first else (None, tcp, None)
+
+    def _over_structure(self, tcp: np.ndarray, a_height: float) -> float:
+        """The TCP's z (m) that holds the block ``clearance`` above the highest surface under its footprint, for
+        ``tcp : (4, 4)`` (its x, y and rotation) and the action's height value ``a_height`` in [-1, 1]."""
+        offsets, lowest = held_box_extent(tcp[:3, :3], self.cfg.block_size)
+        under = heights_at(self.client, offsets + tcp[:2, 3], table_z=self.field.table_z, ignore=self.arm.ids)
+        c0, c1 = self.cfg.pose_clearance_range
+        clearance = c0 + 0.5 * (c1 - c0) * (a_height + 1.0)
+        return self.field.table_z + float(under.max()) + clearance - lowest
 
     @command(PoseArgs)
     def collision_check(self, args: PoseArgs) -> dict[str, Any]:

@@ -37,6 +37,15 @@ class BlockStackingConfig(SceneConfig):
                     "the joint action's limits is unreachable)")
     pose_z_range: tuple[Finite, Finite] = Field(default=(0.1, 0.8), description="pose mode: TCP height range, m "
                                                 "(the held block's centre is at the TCP)")
+    pose_height: Literal["table", "structure"] = Field(
+        default="table",
+        description="pose mode: what the height value measures -- table: the TCP's height over pose_z_range; "
+                    "structure: the held block's clearance over pose_clearance_range above the highest surface "
+                    "under it (ray casts over its footprint), so that one action means 'drop here, just above "
+                    "what is there' at any stack height")
+    pose_clearance_range: tuple[Finite, Finite] = Field(
+        default=(0.005, 0.3), description="pose_height=structure: gap between the held block's lowest corner and "
+                                          "the surface under it, m")
     pose_max_tilt_deg: float = Field(default=30.0, ge=0.0, le=90.0, description="pose mode: largest lean of the TCP")
     pose_yaw_span_deg: float = Field(default=45.0, ge=0.0, le=180.0, description="pose mode: yaw per unit of action "
                                      "(a square block looks the same turned 90 deg: +-45 covers every yaw)")
@@ -64,6 +73,9 @@ class BlockStackingConfig(SceneConfig):
         z0, z1 = self.pose_z_range
         if not 0.0 <= z0 < z1 <= 3.0:
             raise ValueError(f"expected pose_z_range 0 <= min < max <= 3 m, got {list(self.pose_z_range)}")
+        c0, c1 = self.pose_clearance_range
+        if not 0.0 <= c0 < c1 <= 1.0:
+            raise ValueError(f"expected pose_clearance_range 0 <= min < max <= 1 m, got {[c0, c1]}")
         return self
 
 
