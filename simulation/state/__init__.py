@@ -1,7 +1,7 @@
 """State encoders of case study B: the printing state's 64^3 SDF -> the agent's observation (see :mod:`.encoders`).
 
-Importing this package loads numpy only: tensorly is imported when a CP encoder is made, torch when a CAE one is
-(:mod:`.cae`).
+Importing this package loads numpy only (the CP encoders need nothing else); torch is imported when a CAE encoder
+is made (:mod:`.cae`).
 """
 
 from simulation.state.encoders import (

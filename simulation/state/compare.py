@@ -9,7 +9,7 @@ of a 64^3 grid is far from the surface, where any smooth approximation does well
 segment count (bins of 5) show whether the error grows with the structure.
 
 The CAE rows need trained weights files (:func:`simulation.state.cae.save_weights`, ``deepbuilder cae train``);
-without one a row is skipped with a note. CP needs none (tensorly's ALS, :class:`~simulation.state.encoders.CPEncoder`).
+without one a row is skipped with a note. CP needs none (CP-ALS, :class:`~simulation.state.encoders.CPEncoder`).
 
 The picture (:func:`render_figure`): a row per state, the input surface (white) and each method's reconstructed
 surface (blue) side by side, as the paper's figure. Surfaces are extracted with manifold3d's marching tetrahedra

@@ -147,20 +147,42 @@ def test_cp_low_rank_grids(monkeypatch: pytest.MonkeyPatch) -> None:
     enc = CPEncoder(4, SHAPE)
     assert _rel_err(enc.decode(enc.encode(plane)), plane) < 1e-3
 
-    import tensorly.decomposition
+    import simulation.state.encoders as encoders
 
-    real = tensorly.decomposition.parafac
-    calls: list[dict[str, Any]] = []
+    real = encoders.cp_als
+    calls: list[float] = []
 
-    def singular_once(*args: Any, **kwargs: Any) -> Any:
-        calls.append(kwargs)
+    def singular_once(*args: Any, l2_reg: float = 0.0) -> Any:
+        calls.append(l2_reg)
         if len(calls) == 1:
             raise np.linalg.LinAlgError("Singular matrix")
-        return real(*args, **kwargs)
+        return real(*args, l2_reg=l2_reg)
 
-    monkeypatch.setattr(tensorly.decomposition, "parafac", singular_once)
+    monkeypatch.setattr(encoders, "cp_als", singular_once)
     assert np.isfinite(enc.encode(plane)).all()
-    assert len(calls) == 2 and calls[1]["l2_reg"] > 0
+    assert len(calls) == 2 and calls[0] == 0.0 and calls[1] > 0
+
+
+@pytest.mark.parametrize("rank", [4, 12])
+@pytest.mark.parametrize("tol", [0.0, 1e-5, 1e-3])
+def test_cp_als_is_tensorlys_parafac(sdf: np.ndarray, rank: int, tol: float) -> None:
+    """The encoder's own CP-ALS gives tensorly's factors from the same start (float32 round-off), with and without
+    its early stop; and with a ridge."""
+    import tensorly as tl
+    from tensorly.cp_tensor import CPTensor
+    from tensorly.decomposition import parafac
+
+    from simulation.state.encoders import _gram_svd_init, cp_als
+
+    init = _gram_svd_init(sdf, rank)
+    for reg in (0.0, 1e-3):
+        ours = cp_als(sdf, init, 10, tol, l2_reg=reg)
+        with tl.backend_context("numpy"):
+            weights, theirs = parafac(sdf, rank, n_iter_max=10, init=CPTensor((None, [f.copy() for f in init])),
+                                      tol=tol, l2_reg=reg)
+        np.testing.assert_allclose(weights, 1.0)
+        for f, g in zip(ours, theirs, strict=True):
+            np.testing.assert_allclose(f, g, rtol=2e-3, atol=2e-3 * float(np.abs(g).max()))
 
 
 @pytest.mark.parametrize("rank", [0, 65, 2.0])
@@ -328,7 +350,7 @@ def test_from_wire_checks_what_the_caller_expects() -> None:
 
 
 def test_raw_and_cp_workers_do_not_load_torch() -> None:
-    """A worker with the raw or a CP encoder imports neither torch nor (for raw) tensorly, and stays small."""
+    """A worker with the raw or a CP encoder imports neither torch nor tensorly, and stays small."""
     code = (
         "import sys, numpy as np, psutil\n"
         "from simulation.state import make_encoder\n"
@@ -336,7 +358,7 @@ def test_raw_and_cp_workers_do_not_load_torch() -> None:
         "assert 'tensorly' not in sys.modules and 'torch' not in sys.modules\n"
         "x = np.add.outer(np.add.outer(np.arange(64.0), np.arange(64.0)), np.arange(64.0)).astype(np.float32)\n"
         "make_encoder('cp4').encode(x)\n"
-        "assert 'torch' not in sys.modules, 'torch loaded'\n"
+        "assert 'torch' not in sys.modules and 'tensorly' not in sys.modules, 'torch or tensorly loaded'\n"
         "print(psutil.Process().memory_info().rss)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)

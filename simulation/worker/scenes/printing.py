@@ -69,7 +69,7 @@ class PrintingScene(Scene):
         self.pcell = PrintCell(config)
         self.grid = play_volume_grid(config)
         self.encoder: Any = None
-        if config.encoder != "none":  # torch and tensorly load only with an encoder that needs them
+        if config.encoder != "none":  # torch loads only with an encoder that needs it
             from simulation.state.encoders import make_encoder
 
             weights = None if config.encoder_weights is None else Path(config.encoder_weights)
