@@ -53,6 +53,14 @@ class Formatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+#: ``--action``: the scene config keys of each action parameterisation
+ACTIONS: dict[str, dict[str, str]] = {
+    "joints": {"action_mode": "joints"},
+    "pose": {"action_mode": "pose"},
+    "structure": {"action_mode": "pose", "pose_height": "structure"},
+}
+
+
 def _env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_option: bool = True) -> None:
     g = p.add_argument_group("environment")
     ids = "; ".join(f"case {c.name}: {c.manager_env} / {c.local_env}" for c in cases.CASES.values())
@@ -71,6 +79,11 @@ def _env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_o
                    "your own sessions)")
     g.add_argument("--config", default="{}", help="the scene's config as JSON, e.g. '{\"screenshots\": true}' "
                    "(case b: '{\"seed_on_table\": false}' forbids seeding on the table)")
+    g.add_argument("--action", choices=tuple(ACTIONS), default=None,
+                   help="the action parameterisation (sets the scene config's action_mode and pose_height): joints "
+                   "(the paper's), pose (TCP position over the field, lean, yaw, by IK) or, case a, structure (pose "
+                   "with the height as a clearance above what lies under the block) (default: the --config's, else "
+                   "joints)")
     g.add_argument("--screenshots", action="store_true", help="save a screenshot after every action (off: the "
                    "images zip stays empty)")
     g.add_argument("--obs-noise", type=float, default=None, help="std of the observation noise (default: the env's, "
@@ -136,6 +149,11 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         raise SystemExit(f"expected --config to be a JSON object, got {args.config!r}")
     if args.screenshots:
         config[cases.case_of(env_id).screenshot_config_key] = True
+    if getattr(args, "action", None):
+        if args.action == "structure" and cases.case_of(env_id) is not cases.CASE_A:
+            raise SystemExit(f"expected --action joints or pose for case {cases.case_of(env_id).name}, got "
+                             "structure (case a only)")
+        config.update(ACTIONS[args.action])
     kwargs: dict[str, Any] = {"config": config}
     if spec is None or spec.needs_manager:
         kwargs["manager_url"] = args.manager_url
@@ -279,7 +297,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         out=args.out, seeds=args.seeds, first_seed=args.first_seed, algos=list(args.algos), backend=args.backend,
         plays=args.plays, precollect_plays=args.precollect, eval_every=args.eval_every,
         eval_episodes=args.eval_episodes, random_episodes=args.random_episodes, env_id=args.env,
-        env_kwargs=reachable(env_kwargs(args)) if args.env != LOCAL_ENV or config or args.reward else {},
+        env_kwargs=reachable(env_kwargs(args)) if args.env != LOCAL_ENV or config or args.reward or args.action
+        else {},
         jobs=args.jobs,
         buffer_per_seed=args.buffer_per_seed,
         sac_ent_coef=args.ent_coef,

@@ -118,3 +118,26 @@ def test_reward_option_reaches_the_env_kwargs() -> None:
     mapping = env_kwargs(parser.parse_args(["train", "--local", "--reward", '{"growth_per_level": 0.5}']))
     assert mapping["reward"] == {"growth_per_level": 0.5}
     assert "reward" not in env_kwargs(parser.parse_args(["train", "--local"]))
+
+
+def test_action_option_sets_the_scene_config() -> None:
+    """--action over --config: the structure action is case A's pose mode with the structure-relative height; case B
+    refuses it; the config reaches a real scene (the in-process env answers with the pose action's TCP)."""
+    import gymnasium as gym
+    import numpy as np
+
+    from agent.cli import env_kwargs
+
+    parser = build_parser()
+    kw = env_kwargs(parser.parse_args(["train", "--local", "--action", "structure", "--config", '{"max_blocks": 30}']))
+    assert kw["config"] == {"max_blocks": 30, "action_mode": "pose", "pose_height": "structure"}
+    assert env_kwargs(parser.parse_args(["train", "--local", "--action", "pose"]))["config"] == {"action_mode": "pose"}
+    with pytest.raises(SystemExit, match="case a only"):
+        env_kwargs(parser.parse_args(["train", "--local", "--case", "b", "--action", "structure"]))
+    env = gym.make("deepbuilder/BlockStackingLocal-v0", **kw)
+    try:
+        env.reset(seed=0)
+        _, _, _, _, info = env.step(np.array([0.0, 0.0, -1.0, 0.0, 0.0, 0.0], dtype=np.float32))
+        assert info["tcp_pose"][2] == pytest.approx(0.04 + 0.005, abs=1e-3)  # half a block + the least clearance
+    finally:
+        env.close()
