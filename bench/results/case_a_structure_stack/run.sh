@@ -1,0 +1,5 @@
+#!/bin/bash
+# issue 8: case A with the structure-relative pose action and the "stack" reward preset (growth + 0.35 per level), SAC (sbx), 5 seeds x 500 plays
+cd /work/case-a-rel
+export PYTHONPATH=/work/case-a-rel/tree XLA_FLAGS="--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1" OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1
+exec /work/main/.venv/bin/python -m agent.cli reproduce case-a --backend sbx --seeds 5 --algos sac --jobs 2 --plays 500 --precollect 1000 --eval-every 250 --out /work/case-a-rel/stack --reward stack --config '{"action_mode": "pose", "pose_height": "structure"}'
