@@ -36,9 +36,9 @@ run workers with ``OPENBLAS_NUM_THREADS=1`` (one worker per core). torch's own p
 
 Memory: torch (the CAE) is imported only when such an encoder is made, so that a worker with the ``raw`` or ``cp``
 encoder does not load torch (an idle worker must stay under 150 MB); the CP encoder needs numpy only (its ALS is
-:func:`cp_als`; tensorly, which it used before, added about 30 MB). Measured RSS of a fresh process with the
-geometry library, the encoder made and one grid encoded (``bench/printing_encoders.py``): raw 58 MB, cp4 90 MB with
-tensorly, cae144 267 MB (torch), so a worker with a CAE encoder does not meet the 150 MB target.
+:func:`cp_als`). RSS of a fresh process that made the encoder and encoded one grid (``bench/printing_encoders.py``,
+2026-12-16): raw 31 MB, cp4 33 MB (87 MB while it used tensorly), cae144 247 MB (torch), so a worker with a CAE
+encoder does not meet the 150 MB target.
 """
 
 from __future__ import annotations
@@ -178,7 +178,7 @@ class RawEncoder(Encoder):
 
 
 class CPEncoder(Encoder):
-    """``cp<rank>``: CANDECOMP/PARAFAC decomposition of the grid at rank ``rank`` (tensorly's ALS, :func:`cp_als`).
+    """``cp<rank>``: CANDECOMP/PARAFAC decomposition of the grid at rank ``rank`` (CP-ALS, :func:`cp_als`).
 
     ``encode(sdf : (n0, n1, n2)) -> (size,)`` with ``size = (n0 + n1 + n2) * rank``: the three factor matrices
     ``A : (n0, rank)``, ``B : (n1, rank)``, ``C : (n2, rank)`` concatenated, each flattened row-major, so that
