@@ -256,9 +256,9 @@ def cp_als(x: np.ndarray, init: Sequence[np.ndarray], n_iter_max: int, tol: floa
     The algorithm of tensorly's ``parafac`` (unit weights, no normalisation, stopping when the relative
     reconstruction error changes by less than ``tol`` after the second iteration, ``l2_reg`` added to the normal
     equations), written for three modes: the mode-0 and mode-1 MTTKRPs share one product ``x x_3 C``, and no
-    unfolding is copied. The same factors as tensorly's to float32 round-off (a test pins it) in 40 % of its time
-    (10 iterations of rank 4 on a 64^3 state: 7.1 ms against 17.1 ms, rank 12 11.1 against 22.7, one BLAS thread,
-    loaded 2-core box, 2026-12-16). Raises ``numpy.linalg.LinAlgError`` on singular normal equations."""
+    unfolding is copied. The same factors as tensorly's to float32 round-off (a test pins it); a cp4 encode takes
+    about half the time it took through tensorly (``bench/printing_encoders.py``: 22.4 ms p50 against 45.8, RESULTS).
+    Raises ``numpy.linalg.LinAlgError`` on singular normal equations."""
     n0, n1, n2 = x.shape
     a, b, c = (np.array(f, dtype=x.dtype) for f in init)
     rank = a.shape[1]
