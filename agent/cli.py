@@ -53,6 +53,10 @@ class Formatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
+#: ``--observe``: case A's observations (``agent.envs.block_stacking.OBSERVATIONS``; spelled here so that the CLI's
+#: help does not import the env)
+OBSERVE_CHOICES = ("heights", "heights+tip")
+
 #: ``--action``: the scene config keys of each action parameterisation
 ACTIONS: dict[str, dict[str, str]] = {
     "joints": {"action_mode": "joints"},
@@ -84,6 +88,9 @@ def _env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_o
                    "(the paper's), pose (TCP position over the field, lean, yaw, by IK) or, case a, structure (pose "
                    "with the height as a clearance above what lies under the block) (default: the --config's, else "
                    "joints)")
+    g.add_argument("--observe", choices=OBSERVE_CHOICES, default=None,
+                   help="case a: what the agent sees -- heights (the paper's 12 x 12 height field) or heights+tip "
+                   "(and the tallest stack's top: x, y over the field, height, blocks) (default: heights)")
     g.add_argument("--screenshots", action="store_true", help="save a screenshot after every action (off: the "
                    "images zip stays empty)")
     g.add_argument("--obs-noise", type=float, default=None, help="std of the observation noise (default: the env's, "
@@ -155,6 +162,11 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
                              "structure (case a only)")
         config.update(ACTIONS[args.action])
     kwargs: dict[str, Any] = {"config": config}
+    if getattr(args, "observe", None):
+        if cases.case_of(env_id) is not cases.CASE_A:
+            raise SystemExit(f"expected no --observe for case {cases.case_of(env_id).name} (its observation is the "
+                             f"encoded SDF; the encoder is a scene config key), got --observe {args.observe}")
+        kwargs["observe"] = args.observe
     if spec is None or spec.needs_manager:
         kwargs["manager_url"] = args.manager_url
         token = args.token or os.environ.get("DEEPBUILDER_TOKEN")

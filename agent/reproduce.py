@@ -253,6 +253,18 @@ def plays_done(cfg: ReproduceConfig) -> int:
     return total
 
 
+def advance(bar: Any, done: int) -> None:
+    """Show ``done`` plays on the tqdm ``bar``. A resumed run first drops the plays logged after its last checkpoint,
+    so the count can fall below where the bar began: the bar then begins there, so that its rate and time left stay
+    positive (they count from ``bar.initial``). A disabled bar shows nothing."""
+    if bar.disable:
+        return
+    if done < bar.initial:
+        bar.initial = done
+    bar.n = done
+    bar.refresh()
+
+
 def _lines(path: Path) -> int:
     if not path.exists():
         return 0
@@ -285,8 +297,7 @@ def reproduce(cfg: ReproduceConfig, progress: bool = True) -> dict[str, Any]:
                     for algo, s in [q for q in queued if not cfg.buffer_per_seed or q[1] == seed]:
                         pending[pool.submit(_task, "train", cfg, algo, s)] = ("train", algo, s)
                         queued.remove((algo, s))
-            bar.n = plays_done(cfg)
-            bar.refresh()
+            advance(bar, plays_done(cfg))
     bar.close()
     report = write_report(cfg)
     return report

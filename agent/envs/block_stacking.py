@@ -3,7 +3,10 @@
 * Action: 6 joint values in [-1, 1] (the scene maps them to angles: axes 1-2 +-90 deg, 3-6 +-180 deg).
 * Observation: the 12 x 12 height field of the play field, divided by ``height_scale_m`` and
   flattened to 144 values, plus Gaussian noise of ``obs_noise_std`` (the paper adds noise to the
-  state against over-fitting to the empty table; noise comes from the env's seeded RNG).
+  state against over-fitting to the empty table; noise comes from the env's seeded RNG). ``observe="heights+tip"``
+  appends the tallest stack's top (:data:`TIP_VALUES`: x and y normalised over the play field as the pose action
+  spans it, so that pointing a pose action at the top repeats these two values; its height / ``height_scale_m``;
+  its blocks / ``max_drops``), noised alike: the stack's place read directly instead of found in 144 heights.
 * Reward: :func:`agent.rewards.shaped_reward` of the step's info with the constants of ``reward`` (a preset name
   of :data:`agent.rewards.PRESETS`, ``paper`` by default, or a mapping of :class:`agent.rewards.RewardParams`
   fields), or any ``reward_fn``.
@@ -35,6 +38,10 @@ from agent.rewards import RewardFn, make_reward_fn, reward_params
 logger = logging.getLogger(__name__)
 
 OBS_LOW, OBS_HIGH = -1.0, 2.0
+#: ``observe`` choices: the paper's height field, or it and the tallest stack's top
+OBSERVATIONS = ("heights", "heights+tip")
+#: values the tip adds: x, y (over the field, [-1, 1]), height, blocks
+TIP_VALUES = 4
 
 
 class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -58,8 +65,11 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         session_dir: str | Path | None = None,
         scene_target: str = scene_api.SCENE_TARGET,
         scene: str = scene_api.SCENE,
+        observe: str = "heights",
     ) -> None:
         super().__init__()
+        if observe not in OBSERVATIONS:
+            raise ValueError(f"expected observe one of {list(OBSERVATIONS)}, got {observe!r}")
         if max_drops < 1:
             raise ValueError(f"expected max_drops >= 1, got {max_drops}")
         if obs_noise_std < 0:
@@ -86,7 +96,11 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self.reward_fn: RewardFn = reward_fn or make_reward_fn(reward_params(reward))
         self.reset_retries = reset_retries
         self.retry_pause_s = retry_pause_s
-        n = scene_api.GRID[0] * scene_api.GRID[1]
+        self.observe = observe
+        cfg = config or {}
+        self._field_center = np.asarray(cfg.get(scene_api.FIELD_CENTER_KEY, scene_api.FIELD_CENTER_M), dtype=float)
+        self._field_half = 0.5 * np.asarray(cfg.get(scene_api.FIELD_SIZE_KEY, scene_api.FIELD_SIZE_M), dtype=float)
+        n = scene_api.GRID[0] * scene_api.GRID[1] + (TIP_VALUES if observe == "heights+tip" else 0)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, shape=(n,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
         self._needs_open = True
@@ -97,8 +111,13 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self.last_timings: dict[str, float] = {}
 
     # -- observation --------------------------------------------------------------------------
-    def _observe(self, height_field: np.ndarray) -> np.ndarray:
+    def _observe(self, height_field: np.ndarray, tip: tuple[float, ...] = (), blocks: int = 0) -> np.ndarray:
         obs = height_field.reshape(-1) / self.height_scale_m
+        if self.observe == "heights+tip":
+            # no tip in the reply: the empty field's (its centre, on the table)
+            xyz = np.asarray(tip if len(tip) == 3 else (*self._field_center, 0.0), dtype=np.float64)
+            xy = (xyz[:2] - self._field_center) / self._field_half
+            obs = np.concatenate([obs, xy, [xyz[2] / self.height_scale_m, blocks / self.max_drops]])
         if self.obs_noise_std > 0:
             obs = obs + self.np_random.normal(0.0, self.obs_noise_std, size=obs.shape)
         return np.clip(obs, OBS_LOW, OBS_HIGH).astype(np.float32)
@@ -111,7 +130,7 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._drops = 0
         self._play = {"return": 0.0, "collisions": 0, "growths": 0, "max_tower_height": 0.0, "max_stack_blocks": 0,
                       "seconds": {}}
-        self._obs = self._observe(scene_api.height_field_of(content))
+        self._obs = self._observe(scene_api.height_field_of(content), *scene_api.tip_of(content))
         return self._obs.copy(), {"scene_seed": scene_seed}
 
     def _reset_scene(self, scene_seed: int) -> Any:
@@ -143,7 +162,7 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         step = scene_api.parse_step(content)
         self._add_timings(step.timings, rtt)
         terms = self.reward_fn(step)
-        self._obs = self._observe(step.height_field)
+        self._obs = self._observe(step.height_field, step.tower_tip, step.stack_blocks)
         self._play["return"] += terms.total
         self._play["collisions"] += int(step.collided)
         self._play["growths"] += int(step.grew)

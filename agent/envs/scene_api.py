@@ -52,6 +52,11 @@ NO_COLLISION: frozenset[Any] = frozenset({None, "none", "", "free"})
 #: the scene's height field unit is metres; heights are divided by this to normalise the observation
 HEIGHT_SCALE_M = 1.6
 GRID = (12, 12)
+#: the scene's default play field (its config keys ``field_center`` and ``field_size``, m): the tip observation is
+#: normalised over it the way the pose action spans it, so that the action pointing at the tip equals the tip's values
+FIELD_CENTER_M = (-0.70, 0.0)
+FIELD_SIZE_M = (0.96, 0.96)
+FIELD_CENTER_KEY, FIELD_SIZE_KEY = "field_center", "field_size"
 #: a block is 12 x 12 x 8 cm
 BLOCK_HEIGHT_M = 0.08
 
@@ -129,6 +134,13 @@ def height_field_of(content: Mapping[str, Any]) -> np.ndarray:
     """The (12, 12) height field of a reset or step reply."""
     hf = np.asarray(content[FIELDS["height_field"]], dtype=np.float64).reshape(GRID)
     return hf
+
+
+def tip_of(content: Mapping[str, Any]) -> tuple[tuple[float, ...], int]:
+    """The tallest stack's top ``(x, y, z)`` (m; empty when the reply has none) and its blocks, of a reset or step
+    reply."""
+    tip = content.get(FIELDS["tower_tip"])
+    return (() if tip is None else tuple(float(x) for x in tip)), int(content.get(FIELDS["stack_blocks"]) or 0)
 
 
 def _pose(value: Any) -> tuple[float, ...]:

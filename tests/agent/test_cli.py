@@ -141,3 +141,16 @@ def test_action_option_sets_the_scene_config() -> None:
         assert info["tcp_pose"][2] == pytest.approx(0.04 + 0.005, abs=1e-3)  # half a block + the least clearance
     finally:
         env.close()
+
+
+def test_observe_option_reaches_the_env_kwargs() -> None:
+    """--observe: case A's choices, the env's own list; case B refuses it (its observation is the encoded SDF)."""
+    from agent.cli import OBSERVE_CHOICES, env_kwargs
+    from agent.envs.block_stacking import OBSERVATIONS
+
+    assert OBSERVE_CHOICES == OBSERVATIONS
+    parser = build_parser()
+    assert env_kwargs(parser.parse_args(["train", "--local", "--observe", "heights+tip"]))["observe"] == "heights+tip"
+    assert "observe" not in env_kwargs(parser.parse_args(["train", "--local"]))
+    with pytest.raises(SystemExit, match="expected no --observe for case b"):
+        env_kwargs(parser.parse_args(["train", "--local", "--case", "b", "--observe", "heights"]))

@@ -113,6 +113,52 @@ def test_http_and_in_process_agree(env_kwargs: Any) -> None:
         np.testing.assert_allclose(a, b, atol=1e-6)
 
 
+def test_tip_observation_follows_the_tallest_stack_on_the_field() -> None:
+    """observe="heights+tip": the 4 values after the height field read the tallest stack's top as BUILD grows it (x, y
+    over the field, height / 1.6, blocks / 20); the drops on the source and off the field leave them; the env
+    checkers pass with 148 values."""
+    env = cast(BlockStackingEnv, gym.make("deepbuilder/BlockStackingLocal-v0", observe="heights+tip",
+                                          obs_noise_std=0.0, session="tip").unwrapped)
+    try:
+        gym_check_env(env, skip_render_check=True)
+        observations, _, infos = replay(env, 5, BUILD)
+    finally:
+        env.close()
+    assert [i["stack_blocks"] for i in infos] == BUILD_STACKS
+    np.testing.assert_allclose(observations[0][-4:], [0.0, 0.0, 0.0, 0.0], atol=1e-6)  # the empty field's centre
+    tips = np.array([o[-4:] for o in observations[1:]])
+    np.testing.assert_allclose(tips[:, 0], 0.0, atol=0.03)  # the stack stands at x = -0.70: the field's centre
+    np.testing.assert_allclose(tips[:, 1], 0.1 / 0.48, atol=0.03)
+    np.testing.assert_allclose(tips[:, 2] * 1.6, [0.08 * n for n in BUILD_STACKS], atol=5e-3)
+    np.testing.assert_allclose(tips[:, 3] * 20, BUILD_STACKS)
+    np.testing.assert_allclose(tips[3], tips[2], atol=1e-3)  # a block on the source: not a stack (it settles by um)
+    np.testing.assert_allclose(tips[4], tips[2], atol=1e-3)  # one off the field: neither
+    np.testing.assert_array_equal(observations[-1][:144], observations[-1][:144].clip(-1, 2))
+    with pytest.raises(ValueError, match="observe one of"):
+        BlockStackingEnv(backend="local", observe="tip")
+
+
+def test_structure_action_pointed_at_the_observed_tip_stacks() -> None:
+    """With the structure action, an action whose x, y are the observed tip's and whose clearance is the least stacks
+    block on block: what the tip observation offers a learner (a first drop off the centre starts the stack)."""
+    env = cast(BlockStackingEnv, gym.make("deepbuilder/BlockStackingLocal-v0", observe="heights+tip",
+                                          obs_noise_std=0.0, session="tip-point",
+                                          config={"action_mode": "pose", "pose_height": "structure"}).unwrapped)
+    try:
+        obs, _ = env.reset(seed=3)
+        obs, _, _, _, info = env.step(np.array([0.35, -0.3, -1.0, 0.0, 0.0, 0.0], dtype=np.float32))
+        stacks = [info["stack_blocks"]]
+        for _ in range(3):
+            x, y = obs[-4:-2]
+            obs, _, _, _, info = env.step(np.array([x, y, -1.0, 0.0, 0.0, 0.0], dtype=np.float32))
+            stacks.append(info["stack_blocks"])
+    finally:
+        env.close()
+    assert stacks == [1, 2, 3, 4]
+    assert obs[-4:-2] == pytest.approx([0.35, -0.3], abs=0.05)
+    assert obs[-1] * 20 == 4
+
+
 def test_episode_is_twenty_drops_ended_by_truncation() -> None:
     env = gym.make("deepbuilder/BlockStackingLocal-v0")
     try:

@@ -101,3 +101,23 @@ def test_the_constant_baseline_stacks_in_pose_mode(tmp_path: Path) -> None:
     joints = evaluate(ConstantPolicy(), "deepbuilder/BlockStackingLocal-v0", {"max_drops": 3}, episodes=1,
                       seed=EVAL_SEED)
     assert joints["episodes"][0]["final_stack_blocks"] == 0
+
+
+def test_the_progress_bar_of_a_resumed_run_never_runs_backwards() -> None:
+    """A resumed run drops the plays logged after its last checkpoint: the count falls below where the bar began,
+    and the bar's rate and time left (counted from where it began) stay positive."""
+    from tqdm import tqdm
+
+    from agent.reproduce import advance
+
+    bar = tqdm(total=100, initial=60, disable=False, file=open("/dev/null", "w"))  # noqa: SIM115
+    try:
+        bar.start_t -= 10.0  # ten seconds in
+        advance(bar, 55)
+        assert bar.n == 55 and bar.initial == 55
+        advance(bar, 65)
+        rate = bar.format_dict["rate"] or (bar.n - bar.initial) / bar.format_dict["elapsed"]
+        assert rate > 0 and bar.initial == 55
+        assert "-" not in tqdm.format_meter(**bar.format_dict)
+    finally:
+        bar.close()
