@@ -22,7 +22,14 @@ sys.path.insert(0, str(ROOT))
 
 from geometry_service.lib import native  # noqa: E402
 from geometry_service.lib.scenarios import grow_state  # noqa: E402
-from geometry_service.lib.sdf import Grid, boxes_sdf_grid, exact_signed_distance, mesh_sdf_grid  # noqa: E402
+from geometry_service.lib.sdf import (  # noqa: E402
+    _RAY_JITTER,
+    Grid,
+    boxes_sdf_grid,
+    exact_signed_distance,
+    mesh_sdf_grid,
+)
+from geometry_service.lib.tolerances import SDF_BAND_VOXELS, SDF_SWEEP_ROUNDS  # noqa: E402
 
 
 def timed(fn: Callable[[], np.ndarray], repeat: int) -> tuple[float, np.ndarray]:
@@ -33,6 +40,41 @@ def timed(fn: Callable[[], np.ndarray], repeat: int) -> tuple[float, np.ndarray]
         out = fn()
         ts.append(time.perf_counter() - t0)
     return float(np.median(ts)) * 1e3, out
+
+
+def stages(v: np.ndarray, f: np.ndarray, grid: Grid, repeat: int) -> None:
+    """Where the C kernel's time goes: the exact band, the closest-triangle sweeps, the parity sign, the rest
+    (numpy: the sphere bounds, square roots and signs), p50 of ``repeat`` runs each."""
+    lib = native.load()
+    assert lib is not None
+    tri = np.ascontiguousarray(np.asarray(v, dtype=np.float64)[np.asarray(f)])
+    n, h, o = int(np.prod(grid.shape)), grid.spacing, grid.bounds[0]
+    band = float(SDF_BAND_VOXELS * h.max())
+    t, s = tri.reshape(-1), np.asarray(grid.shape, dtype=np.int64)
+    split: dict[str, list[float]] = {"band": [], "sweep": [], "parity": [], "total": []}
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        d2, best = np.full(n, np.inf), np.full(n, -1, dtype=np.int64)
+        lib.sdf_band(t, len(tri), o, h, s, band, d2, best)
+        t1 = time.perf_counter()
+        centre = tri.mean(axis=1)
+        radius = np.linalg.norm(tri - centre[:, None, :], axis=2).max(axis=1)
+        sph = np.ascontiguousarray(np.column_stack([centre, radius])).reshape(-1)
+        t2 = time.perf_counter()
+        lib.sdf_sweep(t, sph, o, h, s, SDF_SWEEP_ROUNDS, 0, band, d2, best)
+        t3 = time.perf_counter()
+        counts, inside = np.zeros(int(s[0] * s[1] * (s[2] + 1)), dtype=np.int32), np.zeros(n, dtype=np.uint8)
+        lib.sdf_parity(t, len(tri), o, h, s, _RAY_JITTER[0], _RAY_JITTER[1], counts, inside)
+        t4 = time.perf_counter()
+        dist = np.sqrt(d2)
+        np.where(inside.astype(bool), -dist, dist)
+        t5 = time.perf_counter()
+        for key, dt in (("band", t1 - t0), ("sweep", t3 - t2), ("parity", t4 - t3), ("total", t5 - t0)):
+            split[key].append(dt * 1e3)
+    med = {k: float(np.median(x)) for k, x in split.items()}
+    rest = med["total"] - med["band"] - med["sweep"] - med["parity"]
+    print(f"  C kernel split, p50 ms: band {med['band']:.1f}, sweeps {med['sweep']:.1f}, parity {med['parity']:.1f}, "
+          f"rest {rest:.1f} (of {med['total']:.1f})")
 
 
 def main() -> None:
@@ -61,6 +103,7 @@ def main() -> None:
 
     if native.load() is not None:
         report("mesh, C kernel (default)", *timed(lambda: mesh_sdf_grid(v, f, grid), args.repeat))
+        stages(v, f, grid, args.repeat)
     report("mesh, numpy fallback", *timed(lambda: mesh_sdf_grid(v, f, grid, native=False), max(3, args.repeat // 5)))
     sizes = np.array([b.size for b in state.boxes])
     frames = np.array([b.frame for b in state.boxes])
