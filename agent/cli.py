@@ -245,7 +245,10 @@ def cmd_train(args: argparse.Namespace) -> int:
             device=args.device,
             progress_bar=not args.no_progress,
         )
-    result = train(cfg, resume=args.resume)
+    try:
+        result = train(cfg, resume=args.resume)
+    except FileExistsError as exc:
+        raise SystemExit(f"deepbuilder train: {exc} (--resume continues it)") from None
     again = f"deepbuilder train --resume --run-dir {run_dir}"
     if result.get("budget_reached"):
         print(f"{run_dir} already has {result['plays']} plays, its budget: nothing to train. To train on, raise the "

@@ -11,6 +11,7 @@ import csv
 import json
 import logging
 import shutil
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -62,13 +63,19 @@ def truncate_plays(path: str | Path, last_play: int) -> int:
     keep = [r for r in rows if r.get("phase") == "random" or int(r["play"]) <= last_play]
     if len(keep) == len(rows):
         return 0
+    replace_rows(path, fields, keep)
+    return len(rows) - len(keep)
+
+
+def replace_rows(path: Path, fields: Sequence[str], rows: Iterable[Mapping[str, Any]]) -> None:
+    """Write ``rows`` under the header ``fields`` to a file beside ``path``, then swap it in (a kill leaves one
+    whole file)."""
     tmp = path.with_name(path.name + ".tmp")
     with tmp.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=fields)
+        w = csv.DictWriter(fh, fieldnames=list(fields))
         w.writeheader()
-        w.writerows(keep)
+        w.writerows(rows)
     tmp.replace(path)
-    return len(rows) - len(keep)
 
 
 class PlayRecorder:

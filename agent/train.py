@@ -240,6 +240,12 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
         dropped = truncate_plays(run_dir / "plays.csv", start_play)
         if dropped:
             logger.info("plays.csv: %d plays after the checkpoint (play %d) are trained again", dropped, start_play)
+    elif (ckpt / "model.zip").exists():
+        raise FileExistsError(f"expected a folder without a checkpoint for a new run, got one in {ckpt}: resume it "
+                              "or choose another run folder")
+    elif dropped := truncate_plays(run_dir / "plays.csv", 0):
+        # a run stopped before its first checkpoint: it starts again from nothing, and so does its log
+        logger.info("plays.csv: %d plays of a run stopped before its first checkpoint are trained again", dropped)
     venv: VecEnv
     if cfg.cluster:
         from agent.cluster.vec import make_cluster_vec_env

@@ -71,6 +71,26 @@ def test_a_stopped_plan_continues_where_it_stopped(plan: tuple[ReproduceConfig, 
     assert (run_dir(cfg, "sac", 1) / "plays.csv").read_bytes() == plays  # no play trained twice
 
 
+def test_a_run_stopped_before_its_first_checkpoint_starts_anew(plan: tuple[ReproduceConfig, dict]) -> None:
+    """No checkpoint: the run trains from nothing again, and neither its plays nor its evaluations after play 0 are
+    logged twice (the untrained learner's evaluation stays: the same seed builds the same network)."""
+    import shutil
+
+    cfg, _ = plan
+    rd = run_dir(cfg, "sac", 0)
+    shutil.rmtree(rd / "checkpoint")
+    rows = _rows(rd / "evals.csv")
+    with (rd / "evals.csv").open("w", newline="") as fh:  # stopped after its evaluation at play 1, before play 2
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows({**r, "return": "999"} if r["play"] == "1" else r for r in rows if r["play"] != "2")
+    reproduce(cfg, progress=False)
+    assert [int(r["play"]) for r in _rows(rd / "plays.csv")] == [1, 2]
+    again = _rows(rd / "evals.csv")
+    assert [int(r["play"]) for r in again] == [0, 1, 2]
+    assert "999" not in [r["return"] for r in again]  # play 1 evaluated again, on the run trained again
+
+
 def test_other_settings_are_refused(plan: tuple[ReproduceConfig, dict]) -> None:
     cfg, _ = plan
     other = ReproduceConfig(**{**cfg.__dict__, "plays": 3})

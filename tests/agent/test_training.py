@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 from typing import Any, cast
 
@@ -96,9 +97,17 @@ def test_precollect_train_resume_eval_plot(tmp_path: Path, capsys: pytest.Captur
     assert int(played[-1]["timesteps"]) == 300  # the resumed run continues the action count
     assert (run / "logs" / "segment_1" / "progress.csv").exists()
 
+    with pytest.raises(SystemExit, match="--resume continues it"):  # a new run over one with a checkpoint
+        main([*common, "--algo", "sac", "--plays", "12", "--buffer", str(buf)])
+    assert len(rows(run / "plays.csv")) == 15
+
     td3 = tmp_path / "td3"
-    assert main(["--log-level", "WARNING", "train", "--local", "--run-dir", str(td3), "--no-progress", "--algo", "td3",
-                 "--plays", "6", "--buffer", str(buf), "--batch-size", "32"]) == 0
+    td3_cmd = ["--log-level", "WARNING", "train", "--local", "--run-dir", str(td3), "--no-progress", "--algo", "td3",
+               "--plays", "6", "--buffer", str(buf), "--batch-size", "32"]
+    assert main(td3_cmd) == 0
+    shutil.rmtree(td3 / "checkpoint")  # as if stopped before its first checkpoint: it starts anew, its log too
+    assert main(td3_cmd) == 0
+    assert [int(r["play"]) for r in rows(td3 / "plays.csv")] == list(range(1, 7))
 
     capsys.readouterr()
     out_json = tmp_path / "eval.json"
