@@ -389,6 +389,7 @@ def write_report(cfg: ReproduceConfig) -> dict[str, Any]:
             entry["iqm"] = interval(scores, "iqm")
             entry["stack_counts"] = _counts(finals)
             entry["collisions_per_play"] = float(np.mean([v["collisions_per_play"] for v in per_seed.values()]))
+            entry["return_per_play"] = float(np.mean([v["return"] for v in per_seed.values()]))
             entry["train_collisions_last_250"] = float(np.nanmean(train_coll)) if train_coll else math.nan
         report["algos"][algo] = entry
     (out / "report.json").write_text(json.dumps(report, indent=2, default=float))
@@ -419,34 +420,37 @@ def report_markdown(report: dict[str, Any]) -> str:
     setting = "the paper's reward and settings" if reward == "paper" else f"reward {json.dumps(reward)}"
     if scene:
         setting += f", scene config {json.dumps(scene, sort_keys=True)}"
+    if kwargs.get("observe", "heights") != "heights":
+        setting += f", observation {kwargs['observe']}"
     lines = [
         f"# Case A, {cfg['seeds']} seeds x {cfg['plays']} plays from {cfg['precollect_plays']} random plays "
         f"({cfg['backend']} backend, {setting})",
         "",
         f"Final stack: blocks in the tallest connected stack on the play field after {cfg['plays']} plays, the mean "
         f"over {cfg['eval_episodes']} deterministic episodes on held-out seeds per training seed; median and IQM "
-        "over seeds with 95 % percentile-bootstrap intervals.",
+        "over seeds with 95 % percentile-bootstrap intervals. Return: the reward per evaluation play (mean over "
+        "seeds), beside the stack so that a reward whose optimum is not a stack shows.",
         "",
         "| policy | seeds | median final stack [95 % CI] | IQM final stack [95 % CI] | per-seed scores | "
-        "collisions per play (eval) | final stacks (0/1/2/...) |",
-        "|---|---|---|---|---|---|---|",
+        "collisions per play (eval) | return per play (eval) | final stacks (0/1/2/...) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for algo, e in report["algos"].items():
         if "median" not in e:
-            lines.append(f"| {algo.upper()} | 0 of {cfg['seeds']} done | | | | | |")
+            lines.append(f"| {algo.upper()} | 0 of {cfg['seeds']} done | | | | | | |")
             continue
         med, iqm = e["median"], e["iqm"]
         scores = ", ".join(f"{v['stack']:.2f}" for v in e["per_seed"].values())
         counts = "/".join(str(c) for c in e["stack_counts"].values())
         lines.append(f"| {algo.upper()} | {len(e['per_seed'])} | {med[0]:.2f} [{med[1]:.2f}, {med[2]:.2f}] | "
                      f"{iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] | {scores} | {e['collisions_per_play']:.2f} | "
-                     f"{counts} |")
+                     f"{e['return_per_play']:.2f} | {counts} |")
     for name, label in (("random", "random"), ("constant", "constant middle action")):
         r = report.get(name)
         if r:
             counts = "/".join(str(c) for c in r["stack_counts"].values())
             lines.append(f"| {label} | {r['episodes']} episodes | {r['stack']:.2f} (mean) | | | "
-                         f"{r['collisions_per_play']:.2f} | {counts} |")
+                         f"{r['collisions_per_play']:.2f} | {r['return']:.2f} | {counts} |")
     lines += ["", "Evaluation stack (mean over episodes) per seed against plays:", ""]
     for algo, e in report["algos"].items():
         for seed, curve in e["curves"].items():

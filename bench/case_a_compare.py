@@ -2,9 +2,10 @@
 
 For each folder (``NAME=PATH``) and algorithm, the evaluation stack of every seed that reached ``--at`` plays (the
 mean final stack over its deterministic held-out episodes), then the median and IQM over the seeds the folders
-share, with 95 % percentile-bootstrap intervals (:func:`agent.reproduce.interval`), collisions per evaluation play,
-and the folder's random and constant-action baselines. Only seeds present in every folder at that play count, so
-that two settings are compared on the same seeds.
+share, with 95 % percentile-bootstrap intervals (:func:`agent.reproduce.interval`), collisions and return (the
+folder's own reward) per evaluation play, and the folder's random and constant-action baselines (a return above a
+baseline's with a lower stack says the reward's optimum is not the stack). Only seeds present in every folder at
+that play count, so that two settings are compared on the same seeds.
 
     .venv/bin/python bench/case_a_compare.py paper=runs/case-a-sbx structure=runs/case-a-structure --at 1000
 """
@@ -23,15 +24,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from agent.reproduce import interval, read_evals
 
 
-def scores_at(folder: Path, algo: str, play: int) -> dict[int, tuple[float, float]]:
-    """``seed -> (mean final stack, mean collisions)`` of the runs ``<algo>_s<seed>`` in ``folder`` at ``play``."""
+def scores_at(folder: Path, algo: str, play: int) -> dict[int, tuple[float, float, float]]:
+    """``seed -> (mean final stack, mean collisions, mean return)`` of the runs ``<algo>_s<seed>`` in ``folder`` at
+    ``play``."""
     out = {}
     for run in sorted(folder.glob(f"{algo}_s*")):
         m = re.fullmatch(rf"{algo}_s(\d+)", run.name)
         episodes = read_evals(run / "evals.csv").get(play) if m else None
         if m and episodes:
             out[int(m.group(1))] = (float(np.mean([e["final_stack_blocks"] for e in episodes])),
-                                    float(np.mean([e["collisions"] for e in episodes])))
+                                    float(np.mean([e["collisions"] for e in episodes])),
+                                    float(np.mean([e["return"] for e in episodes])))
     return out
 
 
@@ -40,7 +43,8 @@ def baseline(folder: Path, name: str) -> str:
     if not episodes:
         return "-"
     return (f"{np.mean([e['final_stack_blocks'] for e in episodes]):.2f} "
-            f"({np.mean([e['collisions'] for e in episodes]):.1f} coll., {len(episodes)} ep.)")
+            f"({np.mean([e['collisions'] for e in episodes]):.1f} coll., return "
+            f"{np.mean([e['return'] for e in episodes]):.2f}, {len(episodes)} ep.)")
 
 
 def main() -> None:
@@ -56,8 +60,8 @@ def main() -> None:
             raise SystemExit(f"expected NAME=PATH of a folder, got {item!r}")
         folders[name] = Path(path)
     print(f"## case A at play {args.at}: final stack per seed, median / IQM over the shared seeds [95 % CI]\n")
-    print("| setting | algo | shared seeds | per seed (stack, collisions) | median [CI] | IQM [CI] | random | "
-          "constant |")
+    print("| setting | algo | shared seeds | per seed (stack / collisions / return) | median [CI] | IQM [CI] | "
+          "random | constant |")
     print("|---|---|---|---|---|---|---|---|")
     for algo in args.algos:
         per = {name: scores_at(folder, algo, args.at) for name, folder in folders.items()}
@@ -67,7 +71,8 @@ def main() -> None:
         for name, folder in folders.items():
             s = np.array([per[name][k][0] for k in shared])
             med, iqm = interval(s, "median"), interval(s, "iqm")
-            seeds = ", ".join(f"s{k}: {per[name][k][0]:.2f} / {per[name][k][1]:.1f}" for k in shared)
+            seeds = ", ".join(f"s{k}: {per[name][k][0]:.2f} / {per[name][k][1]:.1f} / {per[name][k][2]:.2f}"
+                              for k in shared)
             print(f"| {name} | {algo.upper()} | {len(shared)} | {seeds} | {med[0]:.2f} [{med[1]:.2f}, {med[2]:.2f}] | "
                   f"{iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] | {baseline(folder, 'random')} | "
                   f"{baseline(folder, 'constant')} |")

@@ -46,6 +46,8 @@ def test_every_step_ran_and_is_reported(plan: tuple[ReproduceConfig, dict]) -> N
     assert [e["seed"] for e in constant] == [EVAL_SEED] and report["constant"]["episodes"] == 1
     md = (out / "report.md").read_text()
     assert "| SAC | 2 |" in md and "| random | 2 episodes |" in md and "| constant middle action | 1 episodes |" in md
+    returns = np.mean([e["return"] for s in (0, 1) for e in read_evals(run_dir(cfg, "sac", s) / "evals.csv")[2]])
+    assert sac["return_per_play"] == pytest.approx(returns) and f"| {returns:.2f} |" in md
     assert (out / "curves.png").read_bytes()[:4] == b"\x89PNG"
 
 
