@@ -95,8 +95,10 @@ def _env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_o
                    "images zip stays empty)")
     g.add_argument("--obs-noise", type=float, default=None, help="std of the observation noise (default: the env's, "
                    "0.01)")
-    g.add_argument("--reward", default=None, help="the reward: a preset (case a: paper, stack -- growth rising "
-                   "with the stack's level; case b: paper, original) or, case a, a JSON object of "
+    g.add_argument("--reward", default=None, help="the reward: a preset (case a: paper; stack -- growth rising "
+                   "with the stack's level; net -- the paper's, and levels a stack loses give back their growth, so "
+                   "that knocking a stack down and building it again pays nothing; case b: paper, original) or, "
+                   "case a, a JSON object of "
                    "agent.rewards.RewardParams fields, e.g. '{\"growth_per_level\": 0.5}' (default: paper)")
     g.add_argument("--scene-target", default=None, help="in-process ids: another scene class, 'module:Class'")
     p.set_defaults(default_env=default_env)

@@ -19,6 +19,12 @@ The scene measures; the client decides what is good. :func:`shaped_reward` turns
   (``height_grew``). Blocks off the field or on the block source never grow a tower in either measure.
   ``growth_per_level`` (0 in the paper) adds that much per level of the stack above the first, so that a block
   on a tall stack pays more than one on the table (the ``stack`` preset: 0.35).
+* ``collapse_refund`` (off in the paper): when the tallest stack lost levels, the step also gives back the growth
+  those levels earned (``growth`` plus their level's ``growth_per_level``), so that a stack earns its growth once
+  per level held, not once per time built. Without it a learner games the growth term: SAC with the tip
+  observation knocks its stack down (-0.05) and builds it again (+0.7 a level), 10.7 growths per play for a final
+  stack of 4.5, and out-earns every scripted stacking policy (``bench/case_a_scripted.py``). The ``net`` preset is
+  the paper's constants with it.
 
 The angle term uses the scene's TCP-block angle, which is taken up to the block's symmetry (a square block
 turned 90 deg about its vertical axis is the same block).
@@ -65,11 +71,14 @@ class RewardParams:
     growth_measure: Literal["stack", "height"] = "stack"
     #: added to ``growth`` per level of the grown stack above the first (0: the paper)
     growth_per_level: float = 0.0
+    #: levels the tallest stack lost give back the growth they earned (False: the paper)
+    collapse_refund: bool = False
 
 
 PAPER = RewardParams()
 #: named presets: the paper's constants, and the paper's with a growth that rises with the stack's level
-PRESETS: dict[str, RewardParams] = {"paper": PAPER, "stack": RewardParams(growth_per_level=0.35)}
+PRESETS: dict[str, RewardParams] = {"paper": PAPER, "stack": RewardParams(growth_per_level=0.35),
+                                    "net": RewardParams(collapse_refund=True)}
 
 
 def reward_params(spec: str | Mapping[str, Any] | RewardParams) -> RewardParams:
@@ -141,10 +150,17 @@ def shaped_reward(info: StepInfo, p: RewardParams = PAPER) -> RewardTerms:
         raise ValueError(f"expected growth_measure 'stack' or 'height', got {p.growth_measure!r}")
     grew = info.grew if p.growth_measure == "stack" else info.height_grew
     growth = p.growth + p.growth_per_level * max(0, info.stack_blocks - 1) if grew and not info.stuck else 0.0
+    if p.collapse_refund and info.stack_blocks < info.stack_blocks_before:
+        growth -= level_growth(info.stack_blocks, info.stack_blocks_before, p)
     total = prox + collapse + ctrl + stuck + growth
     return RewardTerms(
         total=total, proximity=prox, collapse=collapse, control=ctrl, stuck=stuck, growth=growth
     )
+
+
+def level_growth(low: int, high: int, p: RewardParams = PAPER) -> float:
+    """What the growth term paid for the levels ``low + 1 .. high`` of a stack (level 1: the block on the table)."""
+    return sum(p.growth + p.growth_per_level * (level - 1) for level in range(low + 1, high + 1))
 
 
 def make_reward_fn(params: RewardParams = PAPER) -> RewardFn:

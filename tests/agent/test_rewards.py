@@ -169,6 +169,34 @@ def test_stack_preset_pays_more_for_a_higher_level_and_nothing_without_growth() 
     assert shaped_reward(info(grew=True, stack_blocks=5)).growth == pytest.approx(PAPER.growth)
 
 
+def build_knock_rebuild(p: RewardParams) -> float:
+    """The growth a play earns that builds 4 levels, loses 3 of them (a collapse to 1), builds them again: the
+    sequence SAC learnt under the paper's reward (10.7 growths a play for a 4.5-block stack)."""
+    steps = [info(grew=True, stack_blocks=n, stack_blocks_before=n - 1) for n in (1, 2, 3, 4)]
+    steps.append(info(collapsed=True, stack_blocks=1, stack_blocks_before=4))
+    steps += [info(grew=True, stack_blocks=n, stack_blocks_before=n - 1) for n in (2, 3, 4)]
+    return sum(shaped_reward(s, p).growth for s in steps)
+
+
+def test_collapse_refund_pays_each_level_once_however_often_it_is_built() -> None:
+    """Adversarial: knocking a stack down and building it again pays the paper's growth twice; with the refund (the
+    ``net`` preset) the play earns what holding the stack earns, and the refund of a level is what it paid (the
+    stack preset's rising levels included); a collapse without the refund costs only the paper's -0.05."""
+    net = reward_params("net")
+    assert net.collapse_refund and {**net.__dict__, "collapse_refund": False} == PAPER.__dict__
+    assert build_knock_rebuild(PAPER) == pytest.approx(7 * PAPER.growth)
+    assert build_knock_rebuild(net) == pytest.approx(4 * PAPER.growth)
+    stack_net = RewardParams(growth_per_level=0.35, collapse_refund=True)
+    assert build_knock_rebuild(stack_net) == pytest.approx(sum(0.7 + 0.35 * k for k in range(4)))
+    drop = info(collapsed=True, stack_blocks=1, stack_blocks_before=4)
+    assert shaped_reward(drop).total == pytest.approx(PAPER.collapse)
+    assert shaped_reward(drop, net).growth == pytest.approx(-3 * PAPER.growth)
+    assert shaped_reward(drop, net).collapse == pytest.approx(PAPER.collapse)
+    # no level lost (a block on another stack, a source drop): nothing given back
+    assert shaped_reward(info(stack_blocks=4, stack_blocks_before=4), net).growth == 0.0
+    assert shaped_reward(info(collision="table", stack_blocks=0, stack_blocks_before=4), net).total == PAPER.collision
+
+
 def test_reward_params_from_a_mapping_and_bad_specs() -> None:
     p = reward_params({"preset": "stack", "collision": -0.5})
     assert p.collision == -0.5 and p.growth_per_level == reward_params("stack").growth_per_level
