@@ -1,5 +1,5 @@
 #!/bin/bash
-# issue 8: case A with the structure-relative pose action, the paper reward, TD3 (sbx), 5 seeds x 500 plays (2 done at stop 20);
+# issue 8: case A with the structure-relative pose action, the paper reward, TD3 (sbx), 5 seeds x 500 plays;
 # reuses the random plays of case_a_structure (its data/, random/ and constant/ copied into the folder first)
 cd /work/case-a-rel
 export PYTHONPATH=/work/case-a-rel/tree XLA_FLAGS="--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1" OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1
