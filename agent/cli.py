@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, cast
 
 from agent import cases
+from agent.envs import scene_api
 from services.logging import configure_logging
 
 logger = logging.getLogger(__name__)
@@ -53,9 +54,8 @@ class Formatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-#: ``--observe``: case A's observations (``agent.envs.block_stacking.OBSERVATIONS``; spelled here so that the CLI's
-#: help does not import the env)
-OBSERVE_CHOICES = ("heights", "heights+tip")
+#: ``--observe``: case A's observations (from the light scene_api, so that the CLI's help does not import the env)
+OBSERVE_CHOICES = scene_api.OBSERVATIONS
 
 #: ``--action``: the scene config keys of each action parameterisation
 ACTIONS: dict[str, dict[str, str]] = {

@@ -11,7 +11,7 @@ import csv
 import json
 import logging
 import shutil
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -53,29 +53,29 @@ def truncate_plays(path: str | Path, last_play: int) -> int:
     """Drop the rows of ``plays.csv`` after play ``last_play`` (plays that a resume from the checkpoint at
     ``last_play`` trains again: a run killed between two checkpoints); returns how many were dropped.
     The file keeps its own header, whichever case's it is."""
+    return keep_rows(path, lambda r: r.get("phase") == "random" or int(r["play"]) <= last_play)
+
+
+def keep_rows(path: str | Path, keep: Callable[[dict[str, str]], bool]) -> int:
+    """Keep the rows of the CSV file ``path`` that ``keep`` accepts, under its own header; returns how many were
+    dropped. A changed file is written beside and swapped in (a kill leaves one whole file)."""
     path = Path(path)
     if not path.exists():
         return 0
     with path.open(newline="") as fh:
         reader = csv.DictReader(fh)
-        fields = reader.fieldnames or list(PLAY_COLUMNS)
         rows = list(reader)
-    keep = [r for r in rows if r.get("phase") == "random" or int(r["play"]) <= last_play]
-    if len(keep) == len(rows):
+        fields = list(reader.fieldnames or ())
+    kept = [r for r in rows if keep(r)]
+    if len(kept) == len(rows):
         return 0
-    replace_rows(path, fields, keep)
-    return len(rows) - len(keep)
-
-
-def replace_rows(path: Path, fields: Sequence[str], rows: Iterable[Mapping[str, Any]]) -> None:
-    """Write ``rows`` under the header ``fields`` to a file beside ``path``, then swap it in (a kill leaves one
-    whole file)."""
     tmp = path.with_name(path.name + ".tmp")
     with tmp.open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(fields))
+        w = csv.DictWriter(fh, fieldnames=fields)
         w.writeheader()
-        w.writerows(rows)
+        w.writerows(kept)
     tmp.replace(path)
+    return len(rows) - len(kept)
 
 
 class PlayRecorder:

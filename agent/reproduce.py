@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from agent.logs import replace_rows
+from agent.logs import keep_rows
 
 logger = logging.getLogger(__name__)
 
@@ -184,8 +184,10 @@ def train_one(cfg: ReproduceConfig, algo: str, seed: int) -> str:
     resume = state.exists()
     start = int(json.loads(state.read_text())["plays"]) if resume else 0
     # evaluations after the checkpoint belong to plays that are trained again (a run stopped between the two)
-    _drop_evals_after(evals, start)
-    done = read_evals(evals)
+    if dropped := keep_rows(evals, lambda r: int(r["play"]) <= start):
+        logger.info("%s: %d evaluation rows after play %d dropped (those plays are trained again)", evals, dropped,
+                    start)
+        done = read_evals(evals)
     tc = TrainConfig(algo=algo, backend=cfg.backend, run_dir=str(rd), env_id=cfg.env_id,  # type: ignore[arg-type]
                      env_kwargs=_env_kwargs(cfg, f"{algo}-s{seed}"), plays=cfg.plays, seed=seed,
                      session=f"{algo}-s{seed}", buffer=str(buffer_path(cfg, seed)), progress_bar=False,
@@ -199,19 +201,6 @@ def train_one(cfg: ReproduceConfig, algo: str, seed: int) -> str:
 
     evaluate_at(load_policy(rd), cfg.plays, evals, cfg)
     return f"{algo} s{seed}: {cfg.plays} plays in {time.perf_counter() - t0:.0f} s"
-
-
-def _drop_evals_after(path: Path, play: int) -> None:
-    if not path.exists():
-        return
-    with path.open(newline="") as fh:
-        reader = csv.DictReader(fh)
-        fields, rows = reader.fieldnames or list(EVAL_COLUMNS), list(reader)
-    keep = [r for r in rows if int(r["play"]) <= play]
-    if len(keep) < len(rows):
-        logger.info("%s: %d evaluation rows after play %d dropped (those plays are trained again)", path,
-                    len(rows) - len(keep), play)
-        replace_rows(path, fields, keep)
 
 
 def _evaluate_untrained(tc: Any, evals: Path, cfg: ReproduceConfig) -> None:

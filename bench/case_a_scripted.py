@@ -7,7 +7,8 @@ functions of the same step info, :mod:`agent.rewards`):
 
 - ``constant``: the middle of the action box every drop (the reproduce report's constant baseline: the field's
   centre, the middle clearance);
-- ``tip``: every drop at the tallest stack's top (x, y of ``info["tower_tip"]``), the least clearance: it stacks
+- ``tip``: every drop at the tallest stack's top (x, y of the tip observation, ``--observe heights+tip``), the least
+  clearance: it stacks
   until the UR10's reach ends the stack, and every drop after that collides;
 - ``tip-then-spread``: ``tip`` until the stack has ``--cap`` blocks or a drop collided, then each further block on
   its own free spot of the field (a 4 x 4 grid of drop points away from the stack);
@@ -55,8 +56,6 @@ class Scorer:
 def play(env: Any, scorer: Scorer, policy: str, seed: int, cap: int) -> dict[str, Any]:
     scorer.totals = dict.fromkeys(PRESETS, 0.0)
     env.reset(seed=seed)
-    half = env._field_half
-    centre = env._field_center
     tip_xy = np.zeros(2)
     stacking = policy in ("tip", "tip-then-spread")
     spots = list(SPOTS)
@@ -75,10 +74,10 @@ def play(env: Any, scorer: Scorer, policy: str, seed: int, cap: int) -> dict[str
             spots.remove(far[0])
         clearance = 0.0 if policy == "constant" else -1.0
         a = np.array([xy[0], xy[1], clearance, 0.0, 0.0, 0.0], dtype=np.float32)
-        _, _, _, _, info = env.step(a)
+        obs, _, _, _, info = env.step(a)
         collisions += int(info["collided"])
         if stacking and info["stack_blocks"] > 0:
-            tip_xy = (np.asarray(info["tower_tip"][:2]) - centre) / half
+            tip_xy = obs[-4:-2].astype(np.float64)  # the tip observation: x, y as the action spans the field
         if policy == "tip-then-spread" and stacking and (info["stack_blocks"] >= cap or info["collided"]):
             stacking = False
     return {"blocks": info["stack_blocks"], "collisions": collisions, **scorer.totals}
@@ -92,7 +91,7 @@ def main() -> None:
     args = ap.parse_args()
     scorer = Scorer()
     env = gym.make("deepbuilder/BlockStackingLocal-v0", reward_fn=scorer, obs_noise_std=0.0, session="scripted",
-                   config={"action_mode": "pose", "pose_height": "structure"}).unwrapped
+                   observe="heights+tip", config={"action_mode": "pose", "pose_height": "structure"}).unwrapped
     names = list(PRESETS)
     print(f"## scripted case A policies, structure action, {args.episodes} held-out seeds from {EVAL_SEED}\n")
     print("| policy | final stack (mean) | collisions per play | " + " | ".join(f"return: {n}" for n in names)

@@ -44,33 +44,17 @@ def timed(fn: Callable[[], np.ndarray], repeat: int) -> tuple[float, np.ndarray]
 
 def stages(v: np.ndarray, f: np.ndarray, grid: Grid, repeat: int) -> None:
     """Where the C kernel's time goes: the exact band, the closest-triangle sweeps, the parity sign, the rest
-    (numpy: the sphere bounds, square roots and signs), p50 of ``repeat`` runs each."""
-    lib = native.load()
-    assert lib is not None
-    tri = np.ascontiguousarray(np.asarray(v, dtype=np.float64)[np.asarray(f)])
-    n, h, o = int(np.prod(grid.shape)), grid.spacing, grid.bounds[0]
-    band = float(SDF_BAND_VOXELS * h.max())
-    t, s = tri.reshape(-1), np.asarray(grid.shape, dtype=np.int64)
+    (numpy: the sphere bounds, square roots and signs), p50 of ``repeat`` runs each (the stage times
+    :func:`native.signed_grid` reports)."""
+    tri = np.asarray(v, dtype=np.float64)[np.asarray(f)]
+    band = float(SDF_BAND_VOXELS * grid.spacing.max())
     split: dict[str, list[float]] = {"band": [], "sweep": [], "parity": [], "total": []}
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        d2, best = np.full(n, np.inf), np.full(n, -1, dtype=np.int64)
-        lib.sdf_band(t, len(tri), o, h, s, band, d2, best)
-        t1 = time.perf_counter()
-        centre = tri.mean(axis=1)
-        radius = np.linalg.norm(tri - centre[:, None, :], axis=2).max(axis=1)
-        sph = np.ascontiguousarray(np.column_stack([centre, radius])).reshape(-1)
-        t2 = time.perf_counter()
-        lib.sdf_sweep(t, sph, o, h, s, SDF_SWEEP_ROUNDS, 0, band, d2, best)
-        t3 = time.perf_counter()
-        counts, inside = np.zeros(int(s[0] * s[1] * (s[2] + 1)), dtype=np.int32), np.zeros(n, dtype=np.uint8)
-        lib.sdf_parity(t, len(tri), o, h, s, _RAY_JITTER[0], _RAY_JITTER[1], counts, inside)
-        t4 = time.perf_counter()
-        dist = np.sqrt(d2)
-        np.where(inside.astype(bool), -dist, dist)
-        t5 = time.perf_counter()
-        for key, dt in (("band", t1 - t0), ("sweep", t3 - t2), ("parity", t4 - t3), ("total", t5 - t0)):
-            split[key].append(dt * 1e3)
+        t: dict[str, float] = {}
+        native.signed_grid(tri, grid.bounds[0], grid.spacing, grid.shape, band, _RAY_JITTER, SDF_SWEEP_ROUNDS,
+                           timings=t)
+        for key in split:
+            split[key].append(t[key] * 1e3)
     med = {k: float(np.median(x)) for k, x in split.items()}
     rest = med["total"] - med["band"] - med["sweep"] - med["parity"]
     print(f"  C kernel split, p50 ms: band {med['band']:.1f}, sweeps {med['sweep']:.1f}, parity {med['parity']:.1f}, "

@@ -38,8 +38,7 @@ from agent.rewards import RewardFn, make_reward_fn, reward_params
 logger = logging.getLogger(__name__)
 
 OBS_LOW, OBS_HIGH = -1.0, 2.0
-#: ``observe`` choices: the paper's height field, or it and the tallest stack's top
-OBSERVATIONS = ("heights", "heights+tip")
+OBSERVATIONS = scene_api.OBSERVATIONS
 #: values the tip adds: x, y (over the field, [-1, 1]), height, blocks
 TIP_VALUES = 4
 

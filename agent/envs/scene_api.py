@@ -57,6 +57,8 @@ GRID = (12, 12)
 FIELD_CENTER_M = (-0.70, 0.0)
 FIELD_SIZE_M = (0.96, 0.96)
 FIELD_CENTER_KEY, FIELD_SIZE_KEY = "field_center", "field_size"
+#: the env's ``observe`` choices: the paper's height field, or it and the tallest stack's top
+OBSERVATIONS = ("heights", "heights+tip")
 #: a block is 12 x 12 x 8 cm
 BLOCK_HEIGHT_M = 0.08
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes
 import logging
+import time
 from pathlib import Path
 
 import numpy as np
@@ -54,11 +55,13 @@ def load() -> ctypes.CDLL | None:
 
 def signed_grid(tri: np.ndarray, origin: np.ndarray, spacing: np.ndarray, shape: tuple[int, int, int],
                 band: float, jitter: tuple[float, float], rounds: int = 1,
-                diagonals: bool = False) -> np.ndarray | None:
-    """Signed distance (shape) of a closed mesh ``tri : (m, 3, 3)`` on a grid, or None without the kernel."""
+                diagonals: bool = False, timings: dict[str, float] | None = None) -> np.ndarray | None:
+    """Signed distance (shape) of a closed mesh ``tri : (m, 3, 3)`` on a grid, or None without the kernel.
+    ``timings``, when given, receives the seconds of each stage (``band``, ``sweep``, ``parity``, ``total``)."""
     lib = load()
     if lib is None:
         return None
+    t0 = time.perf_counter()
     n = int(np.prod(shape))
     d2 = np.full(n, np.inf)
     best = np.full(n, -1, dtype=np.int64)
@@ -67,12 +70,19 @@ def signed_grid(tri: np.ndarray, origin: np.ndarray, spacing: np.ndarray, shape:
     h = np.ascontiguousarray(spacing, dtype=np.float64)
     s = np.asarray(shape, dtype=np.int64)
     lib.sdf_band(t, len(tri), o, h, s, float(band), d2, best)
+    t1 = time.perf_counter()
     centre = tri.mean(axis=1)
     radius = np.linalg.norm(tri - centre[:, None, :], axis=2).max(axis=1)
     sph = np.ascontiguousarray(np.column_stack([centre, radius]), dtype=np.float64).reshape(-1)
+    t2 = time.perf_counter()
     lib.sdf_sweep(t, sph, o, h, s, int(rounds), int(diagonals), float(band), d2, best)
+    t3 = time.perf_counter()
     counts = np.zeros(int(shape[0] * shape[1] * (shape[2] + 1)), dtype=np.int32)
     inside = np.zeros(n, dtype=np.uint8)
     lib.sdf_parity(t, len(tri), o, h, s, float(jitter[0]), float(jitter[1]), counts, inside)
+    t4 = time.perf_counter()
     dist = np.sqrt(d2)
-    return np.where(inside.astype(bool), -dist, dist).reshape(shape)
+    out = np.where(inside.astype(bool), -dist, dist).reshape(shape)
+    if timings is not None:
+        timings.update(band=t1 - t0, sweep=t3 - t2, parity=t4 - t3, total=time.perf_counter() - t0)
+    return out
