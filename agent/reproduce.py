@@ -311,16 +311,21 @@ def reproduce(cfg: ReproduceConfig, progress: bool = True) -> dict[str, Any]:
 
 
 def _check_config(out: Path, cfg: ReproduceConfig) -> None:
-    """A folder belongs to one plan: continuing it with other settings would mix two experiments."""
+    """A folder belongs to one plan: continuing it with other settings would mix two experiments. More seeds are
+    the one change allowed (the same runs, and more of them beside): the plan is extended."""
     path = out / "reproduce.json"
     mine = {k: v for k, v in asdict(cfg).items() if k not in ("jobs", "out")}
     if path.exists():
         theirs = {k: v for k, v in json.loads(path.read_text()).items() if k not in ("jobs", "out")}
-        if theirs != mine:
-            diff = {k: (theirs.get(k), mine.get(k)) for k in set(theirs) | set(mine) if theirs.get(k) != mine.get(k)}
-            raise ValueError(f"expected the settings of {path} to continue it, got other values: {diff}")
-    else:
-        path.write_text(json.dumps(asdict(cfg), indent=2))
+        diff = {k: (theirs.get(k), mine.get(k)) for k in set(theirs) | set(mine) if theirs.get(k) != mine.get(k)}
+        if set(diff) == {"seeds"} and int(cfg.seeds) > int(theirs["seeds"]):
+            logger.info("%s: the plan grows from %s to %d seeds", path, theirs["seeds"], cfg.seeds)
+        elif diff:
+            hint = " (more seeds may be added to a plan; fewer may not)" if "seeds" in diff else ""
+            raise ValueError(f"expected the settings of {path} to continue it, got other values: {diff}{hint}")
+        else:
+            return
+    path.write_text(json.dumps(asdict(cfg), indent=2))
 
 
 # ---------------------------------------------------------------------------------------------- the report

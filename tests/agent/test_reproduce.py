@@ -143,3 +143,18 @@ def test_the_progress_bar_of_a_resumed_run_never_runs_backwards() -> None:
         assert "-" not in tqdm.format_meter(**bar.format_dict)
     finally:
         bar.close()
+
+
+def test_a_plan_grows_by_seeds_but_no_other_way(tmp_path: Path) -> None:
+    """More seeds extend a plan (the runs there stay as they are, the new seeds run); fewer seeds are refused."""
+    cfg = ReproduceConfig(out=str(tmp_path), seeds=1, algos=["sac"], plays=1, precollect_plays=1, eval_every=1,
+                          eval_episodes=1, random_episodes=1, jobs=1)
+    reproduce(cfg, progress=False)
+    first = (run_dir(cfg, "sac", 0) / "plays.csv").read_bytes()
+    more = ReproduceConfig(**{**cfg.__dict__, "seeds": 2})
+    report = reproduce(more, progress=False)
+    assert report["algos"]["sac"]["seeds_done"] == [0, 1]
+    assert (run_dir(cfg, "sac", 0) / "plays.csv").read_bytes() == first  # seed 0 not trained again
+    assert json.loads((tmp_path / "reproduce.json").read_text())["seeds"] == 2
+    with pytest.raises(ValueError, match="more seeds may be added"):
+        reproduce(cfg, progress=False)
