@@ -312,11 +312,14 @@ def reproduce(cfg: ReproduceConfig, progress: bool = True) -> dict[str, Any]:
 
 def _check_config(out: Path, cfg: ReproduceConfig) -> None:
     """A folder belongs to one plan: continuing it with other settings would mix two experiments. More seeds are
-    the one change allowed (the same runs, and more of them beside): the plan is extended."""
+    the one change allowed (the same runs, and more of them beside): the plan is extended. A plan written before a
+    setting existed continues with that setting at its default."""
     path = out / "reproduce.json"
     mine = {k: v for k, v in asdict(cfg).items() if k not in ("jobs", "out")}
     if path.exists():
-        theirs = {k: v for k, v in json.loads(path.read_text()).items() if k not in ("jobs", "out")}
+        # a setting added after the plan was written has its default there (the behaviour before it existed)
+        saved = {**asdict(ReproduceConfig()), **json.loads(path.read_text())}
+        theirs = {k: v for k, v in saved.items() if k not in ("jobs", "out")}
         diff = {k: (theirs.get(k), mine.get(k)) for k in set(theirs) | set(mine) if theirs.get(k) != mine.get(k)}
         if set(diff) == {"seeds"} and int(cfg.seeds) > int(theirs["seeds"]):
             logger.info("%s: the plan grows from %s to %d seeds", path, theirs["seeds"], cfg.seeds)

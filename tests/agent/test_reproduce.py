@@ -158,3 +158,18 @@ def test_a_plan_grows_by_seeds_but_no_other_way(tmp_path: Path) -> None:
     assert json.loads((tmp_path / "reproduce.json").read_text())["seeds"] == 2
     with pytest.raises(ValueError, match="more seeds may be added"):
         reproduce(cfg, progress=False)
+
+
+def test_a_plan_written_before_a_setting_existed_continues_at_its_default(plan: tuple[ReproduceConfig, dict]
+                                                                          ) -> None:
+    cfg, _ = plan
+    path = Path(cfg.out) / "reproduce.json"
+    saved = json.loads(path.read_text())
+    older = {k: v for k, v in saved.items() if k != "sac_ent_coef"}  # as written before the setting was added
+    path.write_text(json.dumps(older))
+    before = {p: p.read_bytes() for p in Path(cfg.out).rglob("*.csv")}
+    reproduce(cfg, progress=False)  # the default "auto" is what the older plan ran with: accepted
+    assert {p: p.read_bytes() for p in Path(cfg.out).rglob("*.csv")} == before
+    with pytest.raises(ValueError, match="sac_ent_coef"):
+        path.write_text(json.dumps(older))
+        reproduce(ReproduceConfig(**{**cfg.__dict__, "sac_ent_coef": "0.1"}), progress=False)
