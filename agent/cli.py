@@ -346,7 +346,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def _cae_parser(sub: Any) -> None:
-    """``deepbuilder cae generate | train | eval | encode``: the state CAE of case B (``simulation.state``)."""
+    """``deepbuilder cae generate | train | eval | info | encode``: the state CAE of case B (``simulation.state``)."""
 
     def fail(exc: Exception, what: str) -> SystemExit:
         return SystemExit(f"deepbuilder cae {what}: {exc}")
@@ -386,13 +386,34 @@ def _cae_parser(sub: Any) -> None:
         from simulation.state.compare import run_eval
 
         try:
-            out = run_eval(args.data, args.out, weights={"cae144": args.weights144, "cae256": args.weights256},
+            from simulation.state.encoders import shipped_weights
+
+            def pick(value: str, latent: int) -> Path | str | None:
+                return shipped_weights(latent) if value == "shipped" else None if value == "none" else value
+
+            weights = {"cae144": pick(args.weights144, 144), "cae256": pick(args.weights256, 256)}
+            out = run_eval(args.data, args.out, weights=weights,
                            count=args.count, pictures=args.pictures, edge_voxels=args.edge_voxels,
                            threads=args.threads, progress=not args.no_progress)
         except ValueError as exc:
             raise fail(exc, "eval") from None
         print(out["table"])
         print(f"written: {args.out}/fig12.md, fig12.json" + (", fig12.png" if out["picture"] else ""))
+        return 0
+
+    def info(args: argparse.Namespace) -> int:
+        from simulation.state.encoders import SHIPPED_WEIGHTS_DIR
+
+        paths = [Path(w) for w in args.weights] or sorted(SHIPPED_WEIGHTS_DIR.glob("cae*.pt"))
+        if not paths:
+            raise SystemExit(f"deepbuilder cae info: no weights given and none shipped in {SHIPPED_WEIGHTS_DIR}")
+        from simulation.state.cae import read_metadata
+
+        try:
+            out = {str(p): read_metadata(p).to_dict() for p in paths}
+        except ValueError as exc:
+            raise fail(exc, "info") from None
+        print(json.dumps(out, indent=1))
         return 0
 
     def encode(args: argparse.Namespace) -> int:
@@ -465,8 +486,10 @@ def _cae_parser(sub: Any) -> None:
     e = cs.add_parser("eval", help="Fig. 12: CAE-144, CAE-256, CP-1, CP-4, CP-12 on unseen states (table, PNG)",
                       formatter_class=Formatter)
     e.add_argument("--data", default="data/cae", help="a data folder (its validation split is used)")
-    e.add_argument("--weights144", default=None, help="CAE-144 weights file (none: the row is skipped)")
-    e.add_argument("--weights256", default=None, help="CAE-256 weights file (none: the row is skipped)")
+    e.add_argument("--weights144", default="shipped", help="CAE-144 weights file; shipped: the project's "
+                   "(simulation/state/weights), none: skip the row")
+    e.add_argument("--weights256", default="shipped", help="CAE-256 weights file; shipped: the project's "
+                   "(simulation/state/weights), none: skip the row")
     e.add_argument("--count", type=int, default=50, help="validation states")
     e.add_argument("--out", default="runs/cae-eval", help="folder for fig12.md, fig12.json, fig12.png")
     e.add_argument("--pictures", type=int, default=2, help="states in the picture (0: no picture)")
@@ -475,11 +498,16 @@ def _cae_parser(sub: Any) -> None:
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
     e.set_defaults(fn=evaluate)
 
+    i = cs.add_parser("info", help="what a weights file holds: latent, grid, data recipe, seed, metrics, sha256 "
+                      "(checked)", formatter_class=Formatter)
+    i.add_argument("weights", nargs="*", help="weights files (default: the shipped ones, simulation/state/weights)")
+    i.set_defaults(fn=info)
+
     n = cs.add_parser("encode", help="a state mesh file (STL, OBJ, PLY, GLB: scene frame, metres) or an SDF .npy "
                       "(64^3) -> the encoding as JSON", formatter_class=Formatter)
     n.add_argument("input", help="mesh file or .npy SDF on the scene's play volume grid")
     n.add_argument("--encoder", choices=ENCODERS, default="cae144", help="the encoding")
-    n.add_argument("--weights", default=None, help="weights file of a cae encoder")
+    n.add_argument("--weights", default=None, help="weights file of a cae encoder (default: the shipped one)")
     n.add_argument("--out", default=None, help="JSON file to write (default: print it)")
     n.set_defaults(fn=encode)
 
@@ -673,7 +701,8 @@ def build_parser() -> argparse.ArgumentParser:
         formatter_class=Formatter,
     )
     r.add_argument("case", choices=("case-a",))
-    r.add_argument("--seeds", type=int, default=5, help="training seeds per algorithm")
+    r.add_argument("--seeds", type=int, default=5,
+                   help="training seeds per algorithm (run again with more to extend a plan)")
     r.add_argument("--first-seed", type=int, default=0, help="seeds are FIRST .. FIRST + SEEDS - 1")
     r.add_argument("--algos", nargs="+", choices=ALL_ALGOS, default=["sac", "td3"], help="algorithms side by side")
     r.add_argument("--backend", choices=BACKENDS, default="sb3", help="learner backend")

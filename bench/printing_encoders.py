@@ -4,8 +4,8 @@ For each encoder (raw, cp1, cp4, cp12, cae144) over real SDFs (64^3, ``mesh_sdf_
 of 5-30 segments): encode ms and decode ms (p50 over the states), the bytes of its JSON wire form per step
 (``json.dumps`` and ``orjson.dumps`` of ``to_wire``), ``from_wire`` ms, the relative reconstruction error
 ``||x - decode(encode(x))|| / ||x||`` and the RSS of a fresh process that made the encoder and encoded one grid.
-cae144 runs with RANDOM weights saved to a temp file (no trained weights exist yet): its timings and bytes hold
-for a trained model (they do not depend on the values of the weights), its reconstruction error does not.
+cae144 runs with RANDOM weights saved to a temp file: its timings and bytes hold for the shipped, trained model
+(they do not depend on the values of the weights), its reconstruction error does not (`deepbuilder cae eval`).
 
 ``--sweep`` prints the CP error vs ``n_iter_max`` table behind ``encoders.CP_N_ITER_MAX``.
 ``--threads N`` limits BLAS (and torch) to N threads, as a worker sharing the cores with others would.

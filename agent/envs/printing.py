@@ -3,9 +3,9 @@
 * Action: 7 values in [-1, 1] (the scene maps them: the paper's 6 joint offsets + the candidate's rotation, or
   with ``config={"action_mode": "pose"}`` TCP position + bounded tilt + yaw + rotation).
 * Observation: the scene's encoding of the 64^3 SDF of the structure (``encoder`` in the scene config: ``cp4``
-  by default, 768 values; ``cae144`` once trained weights exist), plus Gaussian noise of ``obs_noise_std`` (the
-  paper adds noise to the state; it comes from the env's seeded RNG). The size follows the encoder
-  (:func:`observation_size`).
+  by default, 768 values; ``cae144`` with the shipped weights, 144 values), plus Gaussian noise of
+  ``obs_noise_std`` (the paper adds noise to the state; it comes from the env's seeded RNG). The size follows the
+  encoder (:func:`observation_size`).
 * Reward: :func:`agent.rewards_printing.print_reward` (preset ``paper``; ``reward="original"`` for the authors'
   code's shaping, or any ``reward_fn``).
 * Episode: ``max_actions`` (30, the paper), ended by truncation; never terminated.

@@ -6,12 +6,15 @@ is made (:mod:`.cae`).
 
 from simulation.state.encoders import (
     ENCODERS,
+    SHIPPED_WEIGHTS_DIR,
     CAEEncoder,
     CPEncoder,
     Encoder,
     RawEncoder,
     from_wire,
     make_encoder,
+    shipped_weights,
 )
 
-__all__ = ["ENCODERS", "CAEEncoder", "CPEncoder", "Encoder", "RawEncoder", "from_wire", "make_encoder"]
+__all__ = ["ENCODERS", "SHIPPED_WEIGHTS_DIR", "CAEEncoder", "CPEncoder", "Encoder", "RawEncoder", "from_wire",
+           "make_encoder", "shipped_weights"]

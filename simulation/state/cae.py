@@ -26,7 +26,8 @@ Weights files (:func:`save_weights`, :func:`load_weights`): ``torch.save`` of ``
 channels, the grid (shape and bounds, metres) the model was trained on, the data recipe, the seed, the metrics
 and the sha256 of the state dict (:func:`weights_sha256`); loading recomputes the hash and checks the grid and
 the latent size against what the caller expects, with a :class:`WeightsError` (a ``ValueError``) otherwise.
-No trained weights exist yet (training is a later issue).
+The project ships trained weights in ``simulation/state/weights`` (see
+:data:`simulation.state.encoders.SHIPPED_WEIGHTS_DIR`).
 """
 
 from __future__ import annotations
@@ -203,12 +204,16 @@ def save_weights(model: CAE, path: Path | str, *, grid_bounds: Sequence[Sequence
     return meta
 
 
-def load_weights(path: Path | str, *, latent: int, grid_shape: Sequence[int] = GRID_SHAPE,
-                 grid_bounds: Sequence[Sequence[float]] | np.ndarray | None = None) -> tuple[CAE, CAEMetadata]:
-    """The model of a weights file, in eval mode, and its metadata; :class:`WeightsError` unless the file reads,
-    its hash matches its weights, and it holds a CAE of ``latent`` trained on ``grid_shape`` (and ``grid_bounds :
-    (2, 3)`` within ``BOUNDS_ATOL``, when given)."""
+def read_metadata(path: Path | str) -> CAEMetadata:
+    """The metadata of a weights file, its hash checked against its weights (any latent size and grid);
+    :class:`WeightsError` otherwise."""
     p = Path(path)
+    sd, meta = _read(p)
+    _check_hash(p, sd, meta)
+    return meta
+
+
+def _read(p: Path) -> tuple[dict[str, Any], CAEMetadata]:
     if not p.is_file():
         raise WeightsError(f"expected a CAE weights file at {p}, got no such file")
     try:
@@ -221,11 +226,24 @@ def load_weights(path: Path | str, *, latent: int, grid_shape: Sequence[int] = G
     sd, raw_meta = blob.get("state_dict"), blob.get("metadata")
     if not isinstance(sd, dict) or not isinstance(raw_meta, dict):
         raise WeightsError(f"{p}: expected 'state_dict' and 'metadata' dicts in the file")
-    meta = CAEMetadata.from_dict(raw_meta, p)
+    return sd, CAEMetadata.from_dict(raw_meta, p)
+
+
+def _check_hash(p: Path, sd: Mapping[str, torch.Tensor], meta: CAEMetadata) -> None:
     digest = weights_sha256(sd)
     if digest != meta.weights_sha256:
         raise WeightsError(f"{p}: weights sha256 mismatch: expected {meta.weights_sha256} (the metadata), got "
                            f"{digest} (the weights): the file was changed or corrupted after it was saved")
+
+
+def load_weights(path: Path | str, *, latent: int, grid_shape: Sequence[int] = GRID_SHAPE,
+                 grid_bounds: Sequence[Sequence[float]] | np.ndarray | None = None) -> tuple[CAE, CAEMetadata]:
+    """The model of a weights file, in eval mode, and its metadata; :class:`WeightsError` unless the file reads,
+    its hash matches its weights, and it holds a CAE of ``latent`` trained on ``grid_shape`` (and ``grid_bounds :
+    (2, 3)`` within ``BOUNDS_ATOL``, when given)."""
+    p = Path(path)
+    sd, meta = _read(p)
+    _check_hash(p, sd, meta)
     if meta.latent != latent:
         raise WeightsError(f"{p}: expected a CAE of latent size {latent} (cae{latent}), got one of {meta.latent}")
     want = _triple(grid_shape)

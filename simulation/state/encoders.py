@@ -13,12 +13,15 @@ name       values out    what
 ``cp1``    3 x 64 x 1    CP rank 1 (the three factor matrices, normalised: see :class:`CPEncoder`); no weights
 ``cp4``    3 x 64 x 4    CP rank 4 (768 values); no weights
 ``cp12``   3 x 64 x 12   CP rank 12 (2304 values); no weights
-``cae144`` 144           the paper's CAE bottleneck (:mod:`simulation.state.cae`); needs trained weights
-``cae256`` 256           the same with a 256-wide bottleneck; needs trained weights
+``cae144`` 144           the paper's CAE bottleneck (:mod:`simulation.state.cae`); shipped weights or a file
+``cae256`` 256           the same with a 256-wide bottleneck; shipped weights or a file
 =========  ============  =======================================================================================
 
-No trained CAE weights are shipped yet (training is a later issue): ``cae144`` / ``cae256`` without a weights file
-raise a ``ValueError`` that says so; ``raw`` and the ``cp`` encoders need none.
+Shipped weights: ``cae144`` / ``cae256`` without a ``weights`` path load the project's trained weights,
+``simulation/state/weights/cae<latent>.pt`` (:data:`SHIPPED_WEIGHTS_DIR`; their recipe, seed, metrics and hash are
+in the file, read by :func:`simulation.state.cae.load_weights`, and listed in that folder's README), so that the
+printing env needs no training; where no file is shipped for a latent size, a ``ValueError`` says so. ``raw`` and the
+``cp`` encoders need no weights.
 
 Noise: the paper adds Gaussian noise to the state (against overfitting and to prepare the policy for inaccurate
 measurements). That is done client-side, by the agent, on the values it receives; the encoders here are
@@ -62,6 +65,8 @@ logger = logging.getLogger(__name__)
 
 #: the encoder names :func:`make_encoder` knows
 ENCODERS: tuple[str, ...] = ("raw", "cp1", "cp4", "cp12", "cae144", "cae256")
+#: where the project's trained CAE weights ship (``cae144.pt``, ``cae256.pt``; see its README)
+SHIPPED_WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 #: the grid the paper encodes (and the only one the CAE architecture takes)
 DEFAULT_GRID_SHAPE: tuple[int, int, int] = (64, 64, 64)
 #: largest number of values :func:`from_wire` accepts (the largest SDF grid the geometry library computes)
@@ -342,12 +347,13 @@ class CAEEncoder(Encoder):
         self.name = f"cae{latent}"
         self.grid_shape = _grid_shape(grid_shape)
         if weights is None:
+            weights = shipped_weights(latent)
+        if weights is None:
             raise ValueError(
-                f"{self.name}: no trained weights are shipped yet (training the CAE is a later issue), so this "
-                "encoder needs weights=<path> to a weights file: train simulation.state.cae.CAE on SDFs of this "
-                "grid and save it with simulation.state.cae.save_weights (a state dict with its grid, latent size, "
-                "data recipe, seed, metrics and sha256). The 'raw' and 'cp4' encoders (also 'cp1', 'cp12') work "
-                "without weights.")
+                f"{self.name}: no trained weights are shipped for it (none at {SHIPPED_WEIGHTS_DIR / self.name}.pt), "
+                "so this encoder needs weights=<path> to a weights file: train one with `deepbuilder cae train` "
+                "(simulation.state.cae.save_weights writes a state dict with its grid, latent size, data recipe, "
+                "seed, metrics and sha256). The 'raw' and 'cp4' encoders (also 'cp1', 'cp12') work without weights.")
         from simulation.state import cae  # lazy: torch is loaded only by a worker with a CAE encoder
 
         self.weights = Path(weights)
@@ -375,6 +381,12 @@ class CAEEncoder(Encoder):
     def decode(self, z: np.ndarray) -> np.ndarray:
         """``z : (latent,)`` -> ``(64, 64, 64)`` float32."""
         return self._model.decode_latent(self._check_z(z))
+
+
+def shipped_weights(latent: int) -> Path | None:
+    """The project's trained weights file of ``cae<latent>`` (:data:`SHIPPED_WEIGHTS_DIR`), or None if none ships."""
+    path = SHIPPED_WEIGHTS_DIR / f"cae{latent}.pt"
+    return path if path.is_file() else None
 
 
 def make_encoder(name: str, grid_shape: Sequence[int] = DEFAULT_GRID_SHAPE, weights: Path | str | None = None, *,

@@ -132,8 +132,8 @@ def test_cli_generate_train_eval_encode(tmp_path: Path, capsys: pytest.CaptureFi
     assert main(["cae", "train", "--data", str(d), "--run-dir", str(run), "--steps", "3", "--resume",
                  "--no-progress"]) == 0
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["step"] == 3
-    assert main(["cae", "eval", "--data", str(d), "--weights144", str(run / "cae144.pt"), "--count", "2",
-                 "--pictures", "1", "--edge-voxels", "3", "--out", str(ev), "--no-progress"]) == 0
+    assert main(["cae", "eval", "--data", str(d), "--weights144", str(run / "cae144.pt"), "--weights256", "none",
+                 "--count", "2", "--pictures", "1", "--edge-voxels", "3", "--out", str(ev), "--no-progress"]) == 0
     text = capsys.readouterr().out
     assert "CAE-144" in text and "CP-12" in text and (ev / "fig12.png").exists()
     np.save(tmp_path / "s.npy", np.load(d / "val" / "shard_00000.npy")[0].astype(np.float32))
@@ -141,6 +141,13 @@ def test_cli_generate_train_eval_encode(tmp_path: Path, capsys: pytest.CaptureFi
     assert main(["cae", "encode", str(tmp_path / "s.npy"), "--weights", str(run / "cae144.pt"),
                  "--out", str(out_json)]) == 0
     assert from_wire(json.loads(out_json.read_text()), encoder="cae144").shape == (144,)
+    capsys.readouterr()
+    assert main(["cae", "info", str(run / "cae144.pt")]) == 0
+    meta = json.loads(capsys.readouterr().out)[str(run / "cae144.pt")]
+    assert meta["latent"] == 144 and meta["metrics"]["steps"] == 3 and len(meta["weights_sha256"]) == 64
+    (tmp_path / "junk.pt").write_bytes(b"not a weights file")
+    with pytest.raises(SystemExit, match=r"cae info: .*junk\.pt: expected a torch weights file"):
+        main(["cae", "info", str(tmp_path / "junk.pt")])
     with pytest.raises(SystemExit, match="cae generate"):
         main(["cae", "generate", "--out", str(d), "--count", "1", "--workers", "1", "--no-progress"])
     with pytest.raises(SystemExit, match="cae train"):
@@ -157,7 +164,7 @@ def test_cli_help_shows_the_defaults() -> None:
         return action.choices
 
     cae = children(children(build_parser(), "cmd")["cae"], "cae_cmd")
-    assert set(cae) == {"generate", "train", "eval", "encode"}
+    assert set(cae) == {"generate", "train", "eval", "info", "encode"}
     train = cae["train"].format_help()
     assert "momentum" in train and "(default: 0.7)" in train and "default: 0.02 for sgd" in train
     assert "(default: 2)" in cae["generate"].format_help()  # --workers

@@ -1,9 +1,9 @@
 """State encoders of case study B (simulation/state): raw, CP and the CAE loader, on real SDFs of grown states.
 
 The SDFs are the geometry library's (``mesh_sdf_grid`` of ``grow_state``) over a 64^3 grid 5 cm around the state.
-No trained CAE weights exist yet: the CAE tests save a *randomly initialised* model to a temp file and load it
-through the encoder; they test the architecture's shapes and the loader (hash, grid and latent checks), not a
-trained model.
+The CAE tests here save a *randomly initialised* model to a temp file and load it through the encoder; they test
+the architecture's shapes and the loader (hash, grid and latent checks), not a trained model (the shipped, trained
+weights: ``test_shipped_weights.py``).
 """
 
 from __future__ import annotations
@@ -228,13 +228,6 @@ def _save_random(path: Path, latent: int = 144, bounds: np.ndarray | None = None
     b = np.array([[-0.3, -0.3, 0.0], [0.3, 0.3, 0.6]]) if bounds is None else bounds
     return save_weights(CAE(latent), path, grid_bounds=b, grid_shape=grid_shape,
                         data_recipe="untrained: random initialisation (loader test)", seed=0, metrics={})
-
-
-def test_cae_without_weights_says_none_are_shipped() -> None:
-    for name in ("cae144", "cae256"):
-        with pytest.raises(ValueError, match="no trained weights are shipped yet") as info:
-            make_encoder(name, SHAPE)
-        assert "'raw'" in str(info.value) and "'cp4'" in str(info.value) and "save_weights" in str(info.value)
 
 
 def test_cae_loader_with_random_weights(tmp_path: Path, sdf: np.ndarray, bounds: np.ndarray) -> None:
