@@ -47,6 +47,30 @@ def baseline(folder: Path, name: str) -> str:
             f"{np.mean([e['return'] for e in episodes]):.2f}, {len(episodes)} ep.)")
 
 
+def paired(per: dict[str, dict[int, tuple[float, float, float]]], names: list[str], shared: list[int],
+           algo: str) -> str:
+    """The paired difference of two settings on their shared seeds (second minus first, final stack): per seed, the
+    mean with a 95 % bootstrap interval, and the two-sided p of an exact sign-flip permutation test (all 2^n sign
+    patterns of the differences; n <= 16)."""
+    a, b = names
+    d = np.array([per[b][k][0] - per[a][k][0] for k in shared])
+    if len(d) < 2 or len(d) > 16:
+        return ""
+    signs = np.array(np.meshgrid(*[[-1.0, 1.0]] * len(d))).reshape(len(d), -1).T
+    p = float(np.mean(np.abs(signs @ d) >= abs(d.sum()) - 1e-12))
+    if np.all(d == d[0]):
+        lo = hi = float(d[0])
+    else:
+        from scipy import stats
+
+        ci = stats.bootstrap((d,), np.mean, n_resamples=10_000, confidence_level=0.95, method="percentile",
+                             rng=np.random.default_rng(0)).confidence_interval
+        lo, hi = float(ci.low), float(ci.high)
+    per_seed = ", ".join(f"s{k}: {x:+.2f}" for k, x in zip(shared, d, strict=True))
+    return (f"| {b} - {a} | {algo.upper()} | {len(d)} | {per_seed} | mean {d.mean():+.2f} [{lo:+.2f}, {hi:+.2f}] | "
+            f"{b} higher on {int(np.sum(d > 0))} of {len(d)} seeds | sign-flip p = {p:.3f} | |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="+", help="NAME=PATH of a reproduce case-a folder")
@@ -76,6 +100,8 @@ def main() -> None:
             print(f"| {name} | {algo.upper()} | {len(shared)} | {seeds} | {med[0]:.2f} [{med[1]:.2f}, {med[2]:.2f}] | "
                   f"{iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] | {baseline(folder, 'random')} | "
                   f"{baseline(folder, 'constant')} |")
+        if len(folders) == 2:
+            print(paired(per, list(folders), shared, algo))
     print(f"\ncommand: .venv/bin/python bench/case_a_compare.py {' '.join(args.runs)} --at {args.at}"
           + (f" --algos {' '.join(args.algos)}" if args.algos != ["sac", "td3"] else ""))
 
