@@ -207,13 +207,11 @@ def save_weights(model: CAE, path: Path | str, *, grid_bounds: Sequence[Sequence
 def read_metadata(path: Path | str) -> CAEMetadata:
     """The metadata of a weights file, its hash checked against its weights (any latent size and grid);
     :class:`WeightsError` otherwise."""
-    p = Path(path)
-    sd, meta = _read(p)
-    _check_hash(p, sd, meta)
-    return meta
+    return _read(Path(path))[1]
 
 
 def _read(p: Path) -> tuple[dict[str, Any], CAEMetadata]:
+    """The state dict and metadata of the weights file ``p``, its hash checked; :class:`WeightsError` otherwise."""
     if not p.is_file():
         raise WeightsError(f"expected a CAE weights file at {p}, got no such file")
     try:
@@ -226,14 +224,12 @@ def _read(p: Path) -> tuple[dict[str, Any], CAEMetadata]:
     sd, raw_meta = blob.get("state_dict"), blob.get("metadata")
     if not isinstance(sd, dict) or not isinstance(raw_meta, dict):
         raise WeightsError(f"{p}: expected 'state_dict' and 'metadata' dicts in the file")
-    return sd, CAEMetadata.from_dict(raw_meta, p)
-
-
-def _check_hash(p: Path, sd: Mapping[str, torch.Tensor], meta: CAEMetadata) -> None:
+    meta = CAEMetadata.from_dict(raw_meta, p)
     digest = weights_sha256(sd)
     if digest != meta.weights_sha256:
         raise WeightsError(f"{p}: weights sha256 mismatch: expected {meta.weights_sha256} (the metadata), got "
                            f"{digest} (the weights): the file was changed or corrupted after it was saved")
+    return sd, meta
 
 
 def load_weights(path: Path | str, *, latent: int, grid_shape: Sequence[int] = GRID_SHAPE,
@@ -243,7 +239,6 @@ def load_weights(path: Path | str, *, latent: int, grid_shape: Sequence[int] = G
     (2, 3)`` within ``BOUNDS_ATOL``, when given)."""
     p = Path(path)
     sd, meta = _read(p)
-    _check_hash(p, sd, meta)
     if meta.latent != latent:
         raise WeightsError(f"{p}: expected a CAE of latent size {latent} (cae{latent}), got one of {meta.latent}")
     want = _triple(grid_shape)
