@@ -85,6 +85,13 @@ class Case:
     #: (algo, env_kwargs) -> the paper's settings of a run of this case (all of :data:`SETTINGS` but
     #: ``drops_per_play``, which :meth:`defaults` takes from the env's kwargs)
     paper_settings: Callable[[str, Mapping[str, Any]], dict[str, Any]]
+    #: ``deepbuilder reproduce``: the evaluation column a training seed is scored by (its mean over the
+    #: evaluation episodes), its name in the report, the columns of ``evals.csv`` after play, episode and seed,
+    #: and the random plays pre-collected before training by default (the paper's)
+    score: str = ""
+    score_title: str = ""
+    eval_columns: tuple[str, ...] = ()
+    precollect_plays: int = 1000
 
     @property
     def env_ids(self) -> tuple[str, str]:
@@ -225,6 +232,11 @@ CASE_A = Case(
     screenshot_config_key=scene_api.SCREENSHOT_CONFIG_KEY,
     export_format=None,
     paper_settings=_defaults_a,
+    score="final_stack_blocks",
+    score_title="final stack [blocks]",
+    eval_columns=("return", "final_stack_blocks", "max_stack_blocks", "final_tower_height_m", "collisions",
+                  "growths"),
+    precollect_plays=1000,  # the paper: 1000 random plays
 )
 
 
@@ -358,6 +370,11 @@ CASE_B = Case(
     screenshot_config_key=printing_api.SCREENSHOT_CONFIG_KEY,
     export_format="glb",
     paper_settings=_defaults_b,
+    score="final_segments",
+    score_title="segments printed",
+    eval_columns=("return", "final_segments", "printed", "final_height_m", "height_gain_m", "covered_area_gain_m2",
+                  "collisions"),
+    precollect_plays=3334,  # the paper: 100k random actions, 30 a play
 )
 
 CASES: dict[str, Case] = {"a": CASE_A, "b": CASE_B}

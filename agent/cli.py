@@ -97,9 +97,10 @@ def _env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_o
                    "0.01)")
     g.add_argument("--reward", default=None, help="the reward: a preset (case a: paper; stack -- growth rising "
                    "with the stack's level; net -- the paper's, and levels a stack loses give back their growth, so "
-                   "that knocking a stack down and building it again pays nothing; case b: paper, original) or, "
-                   "case a, a JSON object of "
-                   "agent.rewards.RewardParams fields, e.g. '{\"growth_per_level\": 0.5}' (default: paper)")
+                   "that knocking a stack down and building it again pays nothing; case b: paper, original) or a JSON "
+                   "object of fields over a preset (case a: agent.rewards.RewardParams, e.g. '{\"growth_per_level\": "
+                   "0.5}'; case b: agent.rewards_printing.PrintRewardParams, e.g. '{\"proximity_when\": "
+                   "\"printable\"}': proximity paid only with a printable candidate) (default: paper)")
     g.add_argument("--scene-target", default=None, help="in-process ids: another scene class, 'module:Class'")
     p.set_defaults(default_env=default_env)
 
@@ -305,16 +306,22 @@ def cmd_eval(args: argparse.Namespace) -> int:
 def cmd_reproduce(args: argparse.Namespace) -> int:
     from agent.reproduce import ReproduceConfig, reproduce, write_report
 
-    if cases.case_of(args.env) is not cases.CASE_A:
-        raise SystemExit(f"expected an env of case a for reproduce case-a, got --env {args.env}")
+    case = cases.CASES[args.case[-1]]
+    if not args.env_explicit:  # the case's in-process env
+        args.env = case.local_env
+    if cases.case_of(args.env) is not case:
+        raise SystemExit(f"expected an env of case {case.name} for reproduce {args.case}, got --env {args.env} "
+                         f"(case {cases.case_of(args.env).name})")
     config = json.loads(args.config)
     if not isinstance(config, dict):
         raise SystemExit(f"expected --config to be a JSON object, got {args.config!r}")
     cfg = ReproduceConfig(
-        out=args.out, seeds=args.seeds, first_seed=args.first_seed, algos=list(args.algos), backend=args.backend,
-        plays=args.plays, precollect_plays=args.precollect, eval_every=args.eval_every,
-        eval_episodes=args.eval_episodes, random_episodes=args.random_episodes, env_id=args.env,
-        env_kwargs=reachable(env_kwargs(args)) if args.env != LOCAL_ENV or config or args.reward or args.action
+        out=args.out or f"runs/reproduce-{args.case}", seeds=args.seeds, first_seed=args.first_seed,
+        algos=list(args.algos), backend=args.backend, plays=args.plays,
+        precollect_plays=case.precollect_plays if args.precollect is None else args.precollect,
+        eval_every=args.eval_every, eval_episodes=args.eval_episodes, random_episodes=args.random_episodes,
+        env_id=args.env,
+        env_kwargs=reachable(env_kwargs(args)) if args.env != case.local_env or config or args.reward or args.action
         else {},
         jobs=args.jobs,
         buffer_per_seed=args.buffer_per_seed,
@@ -690,24 +697,30 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(fn=cmd_eval)
 
     r = sub.add_parser(
-        "reproduce", help="case A's learning evidence end to end: seeds x algorithms, evaluations, report",
-        description="Case A as the paper ran it, over several seeds: 1000 random plays, then per seed SAC and TD3 "
-        "for 3000 plays each from them, an evaluation of 20 deterministic episodes on held-out seeds every 250 "
-        "plays, the random policy on the same seeds, and a report (median and IQM with 95%% bootstrap intervals, "
-        "stack distribution, collisions) with a learning-curve PNG. Resumable: run the same command again to "
-        "continue. How long: about (plays x 20 actions x ms per action) per run, and runs go --jobs at a time; "
-        "on the 2-core machine a 3000-play SAC run takes ~25 min with --backend sb3 and less with sbx "
-        "(bench/RESULTS.md): 5 seeds x SAC + TD3 are hours.",
+        "reproduce", help="a case's learning evidence end to end: seeds x algorithms, evaluations, report",
+        description="A case as the paper ran it, over several seeds: random plays (case a: 1000; case b: 3334 "
+        "plays of 30 prints, the paper's 100k actions), then per seed SAC and TD3 for 3000 plays each from them, "
+        "an evaluation of 20 deterministic episodes on held-out seeds every 250 plays, the random policy and a "
+        "constant action on the same seeds, and a report (median and IQM with 95%% bootstrap intervals, the "
+        "distribution of the score -- case a: final stack in blocks, case b: segments printed -- and collisions) "
+        "with a learning-curve PNG. Resumable: run the same command again to continue, or with more --seeds to "
+        "extend the plan. How long on the 2-core machine (bench/RESULTS.md): case a, a 3000-play SAC run ~50 min "
+        "with sb3 and ~30 min with --backend sbx, so 5 seeds x SAC + TD3 are 3-6 hours; case b, a printed action "
+        "costs ~0.1-0.16 s and a random one ~0.013 s, the 100k random actions ~25 min and a 3000-play run 90k "
+        "actions and as many gradient steps: several hours per run, days for 5 seeds x 2 algorithms (use fewer "
+        "--plays first). Case b with and without permission to seed: two plans, the second with --config "
+        "'{\"seed_on_table\": false}'.",
         formatter_class=Formatter,
     )
-    r.add_argument("case", choices=("case-a",))
+    r.add_argument("case", choices=("case-a", "case-b"))
     r.add_argument("--seeds", type=int, default=5,
                    help="training seeds per algorithm (run again with more to extend a plan)")
     r.add_argument("--first-seed", type=int, default=0, help="seeds are FIRST .. FIRST + SEEDS - 1")
     r.add_argument("--algos", nargs="+", choices=ALL_ALGOS, default=["sac", "td3"], help="algorithms side by side")
     r.add_argument("--backend", choices=BACKENDS, default="sb3", help="learner backend")
     r.add_argument("--plays", type=int, default=3000, help="training plays per run")
-    r.add_argument("--precollect", type=int, default=1000, help="random plays per seed before training")
+    r.add_argument("--precollect", type=int, default=None, help="random plays before training (default: the "
+                   "paper's, case a 1000, case b 3334)")
     r.add_argument("--eval-every", type=int, default=250, help="plays between evaluations")
     r.add_argument("--eval-episodes", type=int, default=20, help="deterministic episodes per evaluation")
     r.add_argument("--random-episodes", type=int, default=100, help="episodes of the random baseline")
@@ -716,7 +729,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "fixed number")
     r.add_argument("--buffer-per-seed", action="store_true",
                    help="pre-collect the random plays once per seed (default: one set for every run, as the paper)")
-    r.add_argument("--out", default="runs/reproduce-case-a", help="the plan's folder")
+    r.add_argument("--out", default=None, help="the plan's folder (default: runs/reproduce-<case>)")
     r.add_argument("--report-only", action="store_true", help="write the report of what is there, run nothing")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     _env_args(r, default_env=LOCAL_ENV, case_option=False)
@@ -739,6 +752,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if hasattr(args, "env"):  # the subcommands with an environment group
         args.env_given = args.env is not None or args.local or getattr(args, "case_study", None) is not None
+        args.env_explicit = args.env is not None
         args.env = resolve_env(args.env, getattr(args, "case_study", None), args.local, args.default_env)
         args.env_resolved = True
     configure_logging(args.log_level)

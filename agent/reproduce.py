@@ -1,25 +1,28 @@
-"""``deepbuilder reproduce case-a``: case A's learning evidence end to end, resumable.
+"""``deepbuilder reproduce case-a|case-b``: a case's learning evidence end to end, resumable.
 
-The plan, all under one output folder (default ``runs/reproduce-case-a``)::
+The plan, all under one output folder (default ``runs/reproduce-case-a``, ``runs/reproduce-case-b``)::
 
-    data/random.npz            the paper's 1000 random plays, one set that every run starts from (as the
-                               paper's); with ``buffer_per_seed`` one set per seed k, data/random_s<k>.npz
+    data/random.npz            the paper's random plays (case A: 1000 plays; case B: 3334 plays of 30, the
+                               paper's 100k actions), one set that every run starts from (as the paper's); with
+                               ``buffer_per_seed`` one set per seed k, data/random_s<k>.npz
     <algo>_s<k>/               a training run (agent.train's layout) from that set, seed k, 3000 plays;
       evals.csv                every 250 plays (and at 0 and the end): 20 deterministic episodes on
                                held-out seeds (EVAL_SEED + 0..19, never used in training), one row per episode
     random/evals.csv           the random policy on the same held-out seeds (the baseline)
     constant/evals.csv         the constant middle action on the same seeds (a second baseline: with the pose
                                action a constant drop point stacks by itself)
-    report.json, report.md     per algorithm: median and IQM of the final stack over seeds with 95 %
-                               bootstrap intervals (scipy.stats.bootstrap), the distribution of stacks,
-                               collisions per play; the random baseline beside them
-    curves.png                 the evaluation stack against plays, one panel per algorithm (like the
-                               paper's Figs. 4/5), median over seeds with the interquartile range shaded
+    report.json, report.md     per algorithm: median and IQM of the score over seeds with 95 % bootstrap
+                               intervals (scipy.stats.bootstrap), the distribution of scores, collisions per
+                               play; the random baseline beside them
+    curves.png                 the evaluation score against plays, one panel per algorithm (like the paper's
+                               Figs. 4/5 and 14), median over seeds with the interquartile range shaded
 
 Every step checks what is already there: a finished step is skipped, a training run is resumed from its
 checkpoint, an evaluation already in ``evals.csv`` is not run again; so the same command continues after a
-stop. The score of one seed is the mean final stack (blocks in the tallest connected stack on the play field,
-the scene's stack measure) over its evaluation episodes.
+stop. The score of one seed is the mean over its evaluation episodes of the case's measure (``Case.score``):
+case A the final stack (blocks in the tallest connected stack on the play field, the scene's stack measure),
+case B the segments printed (the structure's segment count at the end of the play, the initial blocks not
+counted). ``report.json`` keeps the mean of every evaluation column per seed beside the score.
 """
 
 from __future__ import annotations
@@ -39,14 +42,15 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from agent.cases import Case, case_of
 from agent.logs import keep_rows
 
 logger = logging.getLogger(__name__)
 
 #: the first held-out evaluation seed; training and pre-collection use seeds below 10_000
 EVAL_SEED = 100_000
-EVAL_COLUMNS = ("play", "episode", "seed", "return", "final_stack_blocks", "max_stack_blocks",
-                "final_tower_height_m", "collisions", "growths")
+#: the columns of every evals.csv before the case's own (Case.eval_columns)
+EVAL_KEYS = ("play", "episode", "seed")
 
 
 @dataclass
@@ -73,13 +77,17 @@ class ReproduceConfig:
     def seed_list(self) -> list[int]:
         return list(range(self.first_seed, self.first_seed + self.seeds))
 
+    @property
+    def case(self) -> Case:
+        return case_of(self.env_id)
+
 
 # ---------------------------------------------------------------------------------------------- evaluation
-def _append_rows(path: Path, rows: Sequence[dict[str, Any]]) -> None:
+def _append_rows(path: Path, rows: Sequence[dict[str, Any]], case: Case) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     new = not path.exists() or path.stat().st_size == 0
     with path.open("a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=list(EVAL_COLUMNS), extrasaction="ignore")
+        w = csv.DictWriter(fh, fieldnames=[*EVAL_KEYS, *case.eval_columns], extrasaction="ignore")
         if new:
             w.writeheader()
         w.writerows(rows)
@@ -104,7 +112,7 @@ def evaluate_at(model: Any, play: int, path: Path, cfg: ReproduceConfig) -> None
         return
     episodes = cfg.eval_episodes if model is not None else cfg.random_episodes
     result = evaluate(model, cfg.env_id, _env_kwargs(cfg, "eval"), episodes=episodes, seed=EVAL_SEED)
-    _append_rows(path, [{"play": play, **r} for r in result["episodes"]])
+    _append_rows(path, [{"play": play, **r} for r in result["episodes"]], cfg.case)
 
 
 class EvalEvery(BaseCallback):
@@ -216,7 +224,8 @@ def _evaluate_untrained(tc: Any, evals: Path, cfg: ReproduceConfig) -> None:
 
 class ConstantPolicy:
     """Always the same action (the middle of the action box by default): a baseline that the random one misses --
-    with the pose action a constant drop point stacks by itself until the stack reaches the drop height."""
+    with the pose action a constant drop point stacks by itself until the stack reaches the drop height.
+    ``size``: the action's length (case A 6, case B 7)."""
 
     def __init__(self, action: np.ndarray | None = None, size: int = 6) -> None:
         self.action = np.zeros(size, dtype=np.float32) if action is None else np.asarray(action, dtype=np.float32)
@@ -233,8 +242,20 @@ def baseline(cfg: ReproduceConfig) -> str:
     evaluate_at(None, 0, path, cfg)
     constant = Path(cfg.out) / "constant" / "evals.csv"
     constant.parent.mkdir(parents=True, exist_ok=True)
-    evaluate_at(ConstantPolicy(), 0, constant, cfg)
+    evaluate_at(ConstantPolicy(size=_action_size(cfg)), 0, constant, cfg)
     return "baselines: there"
+
+
+def _action_size(cfg: ReproduceConfig) -> int:
+    import gymnasium as gym
+
+    import agent.envs  # noqa: F401  (registration)
+
+    env = gym.make(cfg.env_id, **_env_kwargs(cfg, "action-size"))
+    try:
+        return int(np.prod(env.action_space.shape or (1,)))
+    finally:
+        env.close()
 
 
 def _task(kind: str, cfg: ReproduceConfig, algo: str, seed: int) -> str:
@@ -288,7 +309,8 @@ def reproduce(cfg: ReproduceConfig, progress: bool = True) -> dict[str, Any]:
     (out / "data").mkdir(exist_ok=True)
     _check_config(out, cfg)
     total = len(buffer_seeds(cfg)) * cfg.precollect_plays + len(cfg.seed_list) * len(cfg.algos) * cfg.plays
-    bar = tqdm(total=total, initial=plays_done(cfg), unit="play", disable=not progress, desc="case A")
+    bar = tqdm(total=total, initial=plays_done(cfg), unit="play", disable=not progress,
+               desc=f"case {cfg.case.name.upper()}")
     ctx = get_context("spawn")
     with ProcessPoolExecutor(max_workers=max(1, cfg.jobs), mp_context=ctx) as pool:
         pending: dict[Future[str], tuple[str, str, int]] = {pool.submit(_task, "baseline", cfg, "", 0): ("b", "", 0)}
@@ -353,38 +375,37 @@ def interval(scores: np.ndarray, stat: str, seed: int = 0) -> tuple[float, float
     return point, float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
-def _summarise(episodes: list[dict[str, float]]) -> dict[str, float]:
-    return {
-        "stack": float(np.mean([e["final_stack_blocks"] for e in episodes])),
-        "max_stack": float(np.mean([e["max_stack_blocks"] for e in episodes])),
-        "collisions_per_play": float(np.mean([e["collisions"] for e in episodes])),
-        "return": float(np.mean([e["return"] for e in episodes])),
-    }
+def _summarise(episodes: list[dict[str, float]], case: Case) -> dict[str, float]:
+    """The mean of every evaluation column over ``episodes``, with the case's score as ``score`` and the collisions
+    as ``collisions_per_play``."""
+    means = {k: float(np.mean([e[k] for e in episodes])) for k in case.eval_columns if k in episodes[0]}
+    return {"score": means[case.score], **means, "collisions_per_play": means["collisions"]}
 
 
 def write_report(cfg: ReproduceConfig) -> dict[str, Any]:
-    out = Path(cfg.out)
-    report: dict[str, Any] = {"config": asdict(cfg), "algos": {}, "random": None, "constant": None}
+    out, case = Path(cfg.out), cfg.case
+    report: dict[str, Any] = {"config": asdict(cfg), "case": case.name, "score": case.score, "algos": {},
+                              "random": None, "constant": None}
     for name in ("random", "constant"):
         rows = read_evals(out / name / "evals.csv").get(0)
         if rows:
-            report[name] = {**_summarise(rows), "episodes": len(rows),
-                            "stack_counts": _counts([e["final_stack_blocks"] for e in rows])}
+            report[name] = {**_summarise(rows, case), "episodes": len(rows),
+                            "score_counts": _counts([e[case.score] for e in rows])}
     for algo in cfg.algos:
         per_seed, curves, finals, train_coll = {}, {}, [], []
         for seed in cfg.seed_list:
             evals = read_evals(run_dir(cfg, algo, seed) / "evals.csv")
-            curves[seed] = {play: _summarise(eps)["stack"] for play, eps in sorted(evals.items())}
+            curves[seed] = {play: _summarise(eps, case)["score"] for play, eps in sorted(evals.items())}
             if cfg.plays in evals:
-                per_seed[seed] = _summarise(evals[cfg.plays])
-                finals += [e["final_stack_blocks"] for e in evals[cfg.plays]]
+                per_seed[seed] = _summarise(evals[cfg.plays], case)
+                finals += [e[case.score] for e in evals[cfg.plays]]
             train_coll.append(_train_collisions(run_dir(cfg, algo, seed) / "plays.csv"))
         entry: dict[str, Any] = {"seeds_done": sorted(per_seed), "per_seed": per_seed, "curves": curves}
         if per_seed:
-            scores = np.array([v["stack"] for v in per_seed.values()])
+            scores = np.array([v["score"] for v in per_seed.values()])
             entry["median"] = interval(scores, "median")
             entry["iqm"] = interval(scores, "iqm")
-            entry["stack_counts"] = _counts(finals)
+            entry["score_counts"] = _counts(finals)
             entry["collisions_per_play"] = float(np.mean([v["collisions_per_play"] for v in per_seed.values()]))
             entry["return_per_play"] = float(np.mean([v["return"] for v in per_seed.values()]))
             entry["train_collisions_last_250"] = float(np.nanmean(train_coll)) if train_coll else math.nan
@@ -409,27 +430,37 @@ def _train_collisions(plays_csv: Path) -> float:
     return float(np.mean([float(r["collisions"]) for r in last])) if last else math.nan
 
 
+#: what a case's score is, for the report (the first words name it)
+SCORE_TEXT = {
+    "a": ("final stack", "Final stack: blocks in the tallest connected stack on the play field"),
+    "b": ("segments printed", "Segments printed: the structure's segment count at the end of the play (the initial "
+          "blocks not counted)"),
+}
+
+
 def report_markdown(report: dict[str, Any]) -> str:
     cfg = report["config"]
+    case = report.get("case", "a")
+    name, definition = SCORE_TEXT[case]
     kwargs = cfg.get("env_kwargs") or {}
     reward = kwargs.get("reward", "paper")
     scene = kwargs.get("config") or {}
     setting = "the paper's reward and settings" if reward == "paper" else f"reward {json.dumps(reward)}"
     if scene:
         setting += f", scene config {json.dumps(scene, sort_keys=True)}"
-    if kwargs.get("observe", "heights") != "heights":
+    if kwargs.get("observe") not in (None, "heights"):
         setting += f", observation {kwargs['observe']}"
     lines = [
-        f"# Case A, {cfg['seeds']} seeds x {cfg['plays']} plays from {cfg['precollect_plays']} random plays "
-        f"({cfg['backend']} backend, {setting})",
+        f"# Case {case.upper()}, {cfg['seeds']} seeds x {cfg['plays']} plays from {cfg['precollect_plays']} random "
+        f"plays ({cfg['backend']} backend, {setting})",
         "",
-        f"Final stack: blocks in the tallest connected stack on the play field after {cfg['plays']} plays, the mean "
-        f"over {cfg['eval_episodes']} deterministic episodes on held-out seeds per training seed; median and IQM "
-        "over seeds with 95 % percentile-bootstrap intervals. Return: the reward per evaluation play (mean over "
-        "seeds), beside the stack so that a reward whose optimum is not a stack shows.",
+        f"{definition} after {cfg['plays']} plays, the mean over {cfg['eval_episodes']} deterministic episodes on "
+        "held-out seeds per training seed; median and IQM over seeds with 95 % percentile-bootstrap intervals. "
+        f"Return: the reward per evaluation play (mean over seeds), beside the {name} so that a reward whose "
+        f"optimum is not a high {name} shows.",
         "",
-        "| policy | seeds | median final stack [95 % CI] | IQM final stack [95 % CI] | per-seed scores | "
-        "collisions per play (eval) | return per play (eval) | final stacks (0/1/2/...) |",
+        f"| policy | seeds | median {name} [95 % CI] | IQM {name} [95 % CI] | per-seed scores | "
+        f"collisions per play (eval) | return per play (eval) | {name} (0/1/2/...) |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for algo, e in report["algos"].items():
@@ -437,23 +468,29 @@ def report_markdown(report: dict[str, Any]) -> str:
             lines.append(f"| {algo.upper()} | 0 of {cfg['seeds']} done | | | | | | |")
             continue
         med, iqm = e["median"], e["iqm"]
-        scores = ", ".join(f"{v['stack']:.2f}" for v in e["per_seed"].values())
-        counts = "/".join(str(c) for c in e["stack_counts"].values())
+        scores = ", ".join(f"{v['score']:.2f}" for v in e["per_seed"].values())
+        counts = "/".join(str(c) for c in e["score_counts"].values())
         lines.append(f"| {algo.upper()} | {len(e['per_seed'])} | {med[0]:.2f} [{med[1]:.2f}, {med[2]:.2f}] | "
                      f"{iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] | {scores} | {e['collisions_per_play']:.2f} | "
                      f"{e['return_per_play']:.2f} | {counts} |")
     for name, label in (("random", "random"), ("constant", "constant middle action")):
         r = report.get(name)
         if r:
-            counts = "/".join(str(c) for c in r["stack_counts"].values())
-            lines.append(f"| {label} | {r['episodes']} episodes | {r['stack']:.2f} (mean) | | | "
+            counts = "/".join(str(c) for c in r["score_counts"].values())
+            lines.append(f"| {label} | {r['episodes']} episodes | {r['score']:.2f} (mean) | | | "
                          f"{r['collisions_per_play']:.2f} | {r['return']:.2f} | {counts} |")
-    lines += ["", "Evaluation stack (mean over episodes) per seed against plays:", ""]
+    lines += ["", f"Evaluation {name} (mean over episodes) per seed against plays:", ""]
     for algo, e in report["algos"].items():
         for seed, curve in e["curves"].items():
             pts = ", ".join(f"{p}: {v:.2f}" for p, v in curve.items())
             lines.append(f"- {algo.upper()} seed {seed}: {pts}")
     return "\n".join(lines) + "\n"
+
+
+def case_of_report(report: dict[str, Any]) -> Case:
+    from agent.cases import CASES
+
+    return CASES[report.get("case", "a")]
 
 
 def plot_curves(report: dict[str, Any], path: Path) -> Path:
@@ -481,11 +518,11 @@ def plot_curves(report: dict[str, Any], path: Path) -> Path:
                             label="IQR over seeds")
             ax.plot(xs, np.nanmedian(g, axis=0), lw=2, label="median over seeds")
         if rnd:
-            ax.axhline(rnd["stack"], ls="--", color="k", lw=1, label="random policy")
+            ax.axhline(rnd["score"], ls="--", color="k", lw=1, label="random policy")
         ax.set_title(f"{algo.upper()} ({sum(1 for c in curves.values() if c)} seeds with data)")
         ax.set_xlabel("training plays (after the random plays)")
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("final stack, eval [blocks]")
+    axes[0][0].set_ylabel(f"{case_of_report(report).score_title}, eval")
     axes[0][0].legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

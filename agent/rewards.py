@@ -46,9 +46,11 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, fields
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 from agent.envs.scene_api import StepInfo
+
+P = TypeVar("P")
 
 
 @dataclass(frozen=True)
@@ -81,22 +83,28 @@ PRESETS: dict[str, RewardParams] = {"paper": PAPER, "stack": RewardParams(growth
                                     "net": RewardParams(collapse_refund=True)}
 
 
-def reward_params(spec: str | Mapping[str, Any] | RewardParams) -> RewardParams:
-    """The constants of a preset name (:data:`PRESETS`), of a mapping of :class:`RewardParams` fields (over the
-    paper's; a ``"preset"`` key picks the base), or ``spec`` itself."""
-    if isinstance(spec, RewardParams):
+def params_from(spec: str | Mapping[str, Any] | P, presets: Mapping[str, P], cls: type[P]) -> P:
+    """The constants of a preset name (a key of ``presets``), of a mapping of ``cls`` fields (over the ``"paper"``
+    preset's; a ``"preset"`` key picks the base), or ``spec`` itself. Shared by both cases' rewards."""
+    if isinstance(spec, cls):
         return spec
     if isinstance(spec, str):
-        if spec not in PRESETS:
-            raise ValueError(f"expected a reward preset among {sorted(PRESETS)}, got {spec!r}")
-        return PRESETS[spec]
-    values = dict(spec)
-    base = reward_params(str(values.pop("preset", "paper")))
-    names = {f.name for f in fields(RewardParams)}
+        if spec not in presets:
+            raise ValueError(f"expected a reward preset among {sorted(presets)}, got {spec!r}")
+        return presets[spec]
+    values = dict(spec)  # type: ignore[arg-type]
+    base = params_from(str(values.pop("preset", "paper")), presets, cls)
+    names = {f.name for f in fields(cls)}  # type: ignore[arg-type]
     unknown = sorted(set(values) - names)
     if unknown:
         raise ValueError(f"expected reward fields among {sorted(names)}, got {unknown}")
-    return RewardParams(**{**asdict(base), **values})
+    return cls(**{**asdict(base), **values})  # type: ignore[call-overload]
+
+
+def reward_params(spec: str | Mapping[str, Any] | RewardParams) -> RewardParams:
+    """The constants of a preset name (:data:`PRESETS`), of a mapping of :class:`RewardParams` fields (over the
+    paper's; a ``"preset"`` key picks the base), or ``spec`` itself."""
+    return params_from(spec, PRESETS, RewardParams)
 
 
 @dataclass(frozen=True)

@@ -31,7 +31,7 @@ Shared factors (each in [0, 1])
   the text's reading, ``w_prox * (f_d + f_t) / 2``. Proximity pays for every collision-free reachable pose (the
   paper); ``proximity_when="printable"`` pays it only with a printable candidate: without permission to seed a SAC
   policy learned to hover near the structure for proximity alone (bench/RESULTS.md, case B smoke run 2). Use it
-  with ``gym.make(..., reward_fn=make_print_reward_fn(PrintRewardParams(proximity_when="printable")))``.
+  with ``gym.make(..., reward={"proximity_when": "printable"})`` or ``--reward '{"proximity_when": "printable"}'``.
 * printability, up to ``w_print = 0.3``: ``w_print * printability_ratio`` (ratio clipped to [0, 1]).
 * structure, up to ``w_struct = 0.3``, only when printable: ``s = clip(min(dh / h_seg, dA / A_face), 0, 1) * (1 -
   min(disp_mean / displacement_worst, 1))`` with ``dh = height_gain``, ``h_seg = segment_size[2]`` (the segment
@@ -81,9 +81,9 @@ To use another shaping, pass any ``Callable[[PrintStepInfo], PrintRewardTerms]``
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, fields
-from typing import Literal
+from typing import Any, Literal
 
 from agent.envs.printing_api import NO_COLLISION, PrintStepInfo
 
@@ -344,12 +344,14 @@ def print_reward(info: PrintStepInfo, params: PrintRewardParams = PAPER) -> Prin
     return _bounded(terms)
 
 
-def make_print_reward_fn(params: PrintRewardParams | str = PAPER) -> PrintRewardFn:
-    """A reward function for a preset name (``"paper"``, ``"original"``) or other constants, e.g.
+def make_print_reward_fn(params: PrintRewardParams | str | Mapping[str, Any] = PAPER) -> PrintRewardFn:
+    """A reward function for a preset name (``"paper"``, ``"original"``), a mapping of :class:`PrintRewardParams`
+    fields over a preset (``{"proximity_when": "printable"}``; a ``"preset"`` key picks the base, JSON-friendly for
+    ``--reward`` and a run's ``run.json``) or other constants, e.g.
     ``make_print_reward_fn(PrintRewardParams(w_print=0.2, w_struct=0.4))``."""
-    if isinstance(params, str) and params not in PRESETS:
-        raise ValueError(f"expected a preset in {sorted(PRESETS)}, got {params!r}")
-    p = PRESETS[params] if isinstance(params, str) else params
+    from agent.rewards import params_from
+
+    p = params_from(params, PRESETS, PrintRewardParams)
 
     def fn(info: PrintStepInfo) -> PrintRewardTerms:
         return print_reward(info, p)

@@ -7,7 +7,8 @@
   ``obs_noise_std`` (the paper adds noise to the state; it comes from the env's seeded RNG). The size follows the
   encoder (:func:`observation_size`).
 * Reward: :func:`agent.rewards_printing.print_reward` (preset ``paper``; ``reward="original"`` for the authors'
-  code's shaping, or any ``reward_fn``).
+  code's shaping, a mapping of :class:`~agent.rewards_printing.PrintRewardParams` fields over a preset such as
+  ``{"proximity_when": "printable"}``, or any ``reward_fn``).
 * Episode: ``max_actions`` (30, the paper), ended by truncation; never terminated.
 * Faults as in case A (:class:`agent.envs.block_stacking.BlockStackingEnv`, whose reset retries and backends this
   env shares): a restarted instance or a silent worker ends the episode by truncation.
@@ -59,7 +60,7 @@ class PrintingEnv(BlockStackingEnv):
         config: dict[str, Any] | None = None,
         max_actions: int = 30,
         obs_noise_std: float = 0.01,
-        reward: Literal["paper", "original"] = "paper",
+        reward: str | dict[str, Any] = "paper",
         reward_fn: PrintRewardFn | None = None,
         timeout_s: float = 60.0,
         reset_retries: int = 5,

@@ -1,5 +1,6 @@
 """``deepbuilder reproduce case-a`` at a tiny size: every step runs, the report says what was measured, a second
-call runs nothing again, a stopped plan continues where it stopped, and other settings are refused."""
+call runs nothing again, a stopped plan continues where it stopped, and other settings are refused. ``reproduce
+case-b`` through the CLI: the printing scene's plan, scored by the segments printed."""
 
 from __future__ import annotations
 
@@ -40,7 +41,9 @@ def test_every_step_ran_and_is_reported(plan: tuple[ReproduceConfig, dict]) -> N
     assert [e["seed"] for e in rnd] == [EVAL_SEED, EVAL_SEED + 1]
     sac = report["algos"]["sac"]
     assert sac["seeds_done"] == [0, 1] and len(sac["median"]) == 3 and len(sac["iqm"]) == 3
-    assert sum(sac["stack_counts"].values()) == 2  # one final episode per seed
+    assert sum(sac["score_counts"].values()) == 2  # one final episode per seed
+    finals = [e["final_stack_blocks"] for s in (0, 1) for e in read_evals(run_dir(cfg, "sac", s) / "evals.csv")[2]]
+    assert report["case"] == "a" and sac["median"][0] == pytest.approx(np.median(finals))  # scored by the stack
     assert report["random"]["episodes"] == 2
     constant = read_evals(out / "constant" / "evals.csv")[0]  # the second baseline: deterministic, eval_episodes
     assert [e["seed"] for e in constant] == [EVAL_SEED] and report["constant"]["episodes"] == 1
@@ -173,3 +176,37 @@ def test_a_plan_written_before_a_setting_existed_continues_at_its_default(plan: 
     with pytest.raises(ValueError, match="sac_ent_coef"):
         path.write_text(json.dumps(older))
         reproduce(ReproduceConfig(**{**cfg.__dict__, "sac_ent_coef": "0.1"}), progress=False)
+
+
+def test_reproduce_case_b_scores_the_segments_printed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The CLI's case B plan on the real printing scene (rigid, one initial block, CP-1): its env, the evaluation
+    columns of case B, per-seed scores that are the mean segments printed, the 7-value constant baseline, the
+    report titled and labelled for case B; an env of the other case is refused."""
+    from agent.cli import main
+
+    config = {"initial_blocks": [1, 1], "encoder": "cp1", "material": "rigid"}
+    out = tmp_path / "b"
+    argv = ["--log-level", "WARNING", "reproduce", "case-b", "--seeds", "1", "--algos", "sac", "--plays", "1",
+            "--precollect", "1", "--eval-every", "1", "--eval-episodes", "1", "--random-episodes", "2", "--jobs", "1",
+            "--config", json.dumps(config), "--out", str(out), "--no-progress"]
+    assert main(argv) == 0
+    plan = json.loads((out / "reproduce.json").read_text())
+    assert plan["env_id"] == "deepbuilder/PrintingLocal-v0" and plan["precollect_plays"] == 1
+    with (run_dir(ReproduceConfig(out=str(out)), "sac", 0) / "evals.csv").open(newline="") as fh:
+        header = csv.DictReader(fh).fieldnames
+    assert header == ["play", "episode", "seed", "return", "final_segments", "printed", "final_height_m",
+                      "height_gain_m", "covered_area_gain_m2", "collisions"]
+    report = json.loads((out / "report.json").read_text())
+    assert report["case"] == "b" and report["score"] == "final_segments"
+    evals = read_evals(out / "sac_s0" / "evals.csv")
+    assert sorted(evals) == [0, 1]
+    assert report["algos"]["sac"]["per_seed"]["0"]["score"] == evals[1][0]["final_segments"]
+    rnd = read_evals(out / "random" / "evals.csv")[0]
+    assert report["random"]["score"] == pytest.approx(np.mean([e["final_segments"] for e in rnd]))
+    assert report["random"]["printed"] == pytest.approx(np.mean([e["printed"] for e in rnd]))
+    assert len(read_evals(out / "constant" / "evals.csv")[0]) == 1  # the zero action of case B's 7 values ran
+    md = (out / "report.md").read_text()
+    assert md.startswith("# Case B, 1 seeds x 1 plays from 1 random plays") and "median segments printed" in md
+    assert (out / "curves.png").read_bytes()[:4] == b"\x89PNG"
+    with pytest.raises(SystemExit, match="case b"):
+        main([*argv[:4], "--env", "deepbuilder/BlockStackingLocal-v0", "--out", str(tmp_path / "a")])

@@ -488,3 +488,43 @@ def test_proximity_only_with_a_printable_candidate(preset: str) -> None:
     assert print_reward(near_print, strict).proximity == print_reward(near_print, free).proximity > 0.2
     with pytest.raises(ValueError, match="proximity_when"):
         PrintRewardParams(proximity_when="always")  # type: ignore[arg-type]
+
+
+def test_a_mapping_of_fields_over_a_preset() -> None:
+    """``reward={...}`` (JSON from ``--reward`` and run.json): fields over the paper's preset, a ``preset`` key picks
+    the base; an unknown field or a bad value is refused with what was expected."""
+    hover = info(tcp_state_distance=0.0, tcp_tilt=0.0)
+    assert make_print_reward_fn({"proximity_when": "printable"})(hover).proximity == 0.0
+    assert make_print_reward_fn({})(hover) == print_reward(hover, PAPER)
+    orig = make_print_reward_fn({"preset": "original", "orig_w_prox": 0.2})(hover)
+    assert orig.stage == pytest.approx(ORIGINAL.stage_free) and orig.proximity == pytest.approx(0.2)
+    with pytest.raises(ValueError, match=r"expected reward fields among .*got \['w_proximity'\]"):
+        make_print_reward_fn({"w_proximity": 0.1})
+    with pytest.raises(ValueError, match="expected w_prox"):
+        make_print_reward_fn({"w_prox": -1.0})
+
+
+def test_the_env_takes_a_mapping() -> None:
+    """The in-process printing env with ``reward={"proximity_when": "printable"}``: every collision-free step without
+    a print earns no proximity, on the real scene (pose action: the nozzle within 45 deg of vertical over the
+    field, so that the paper's proximity would pay for some of them)."""
+    import gymnasium as gym
+
+    import agent.envs  # noqa: F401
+
+    config = {"initial_blocks": [1, 1], "encoder": "cp1", "material": "rigid", "action_mode": "pose"}
+    env = gym.make("deepbuilder/PrintingLocal-v0", config=config, max_actions=12,
+                   reward={"proximity_when": "printable"})
+    try:
+        env.reset(seed=3)
+        env.action_space.seed(3)
+        would_pay = 0  # free, unprinted steps the paper's "free" proximity pays for
+        for _ in range(12):
+            _, reward, _, _, inf = env.step(env.action_space.sample())
+            terms = inf["reward_terms"]
+            if not inf["collided"] and inf["reachable"] and not inf["printable"]:
+                would_pay += terms["f_distance"] * terms["f_tilt"] > 0
+                assert reward == 0.0 and terms["proximity"] == 0.0
+        assert would_pay > 0
+    finally:
+        env.close()
