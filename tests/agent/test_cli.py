@@ -154,3 +154,16 @@ def test_observe_option_reaches_the_env_kwargs() -> None:
     assert "observe" not in env_kwargs(parser.parse_args(["train", "--local"]))
     with pytest.raises(SystemExit, match="expected no --observe for case b"):
         env_kwargs(parser.parse_args(["train", "--local", "--case", "b", "--observe", "heights"]))
+
+
+def test_the_parser_loads_no_simulation() -> None:
+    """Building the parser (every command, ``--help``) imports neither pybullet nor the execution stack: the
+    backend names are a list beside the backends, kept equal to them here."""
+    from agent.cli_execute import BACKEND_NAMES
+    from agent.execute import ROBOT_BACKENDS
+
+    assert list(BACKEND_NAMES) == sorted(ROBOT_BACKENDS)
+    code = ("import sys, agent.cli; agent.cli.build_parser(); "
+            "print(sorted(m for m in ('pybullet', 'agent.execute', 'simulation.execution') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
