@@ -169,7 +169,8 @@ def plot(folders: dict[str, Path], algos: list[str], case: Case, path: Path) -> 
                 seeds = int(np.sum(~np.all(np.isnan(g), axis=1)))
                 ax.fill_between(plays[ok], np.nanpercentile(g, 25, axis=0), np.nanpercentile(g, 75, axis=0),
                                 color=colour, alpha=0.25)
-                ax.plot(plays[ok], np.nanmedian(g, axis=0), color=colour, lw=2, label=f"{name} ({seeds} seeds with data)")
+                ax.plot(plays[ok], np.nanmedian(g, axis=0), color=colour, lw=2,
+                        label=f"{name} ({seeds} seeds with data)")
             rnd = read_evals(folder / "random" / "evals.csv").get(0)
             if rnd:
                 ax.axhline(float(np.mean([e[case.score] for e in rnd])), color=colour, ls="--", lw=1,
