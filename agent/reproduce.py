@@ -456,8 +456,8 @@ def report_markdown(report: dict[str, Any]) -> str:
         "",
         f"{definition} after {cfg['plays']} plays, the mean over {cfg['eval_episodes']} deterministic episodes on "
         "held-out seeds per training seed; median and IQM over seeds with 95 % percentile-bootstrap intervals. "
-        f"Return: the reward per evaluation play (mean over seeds), beside the {name} so that a reward whose "
-        f"optimum is not a high {name} shows.",
+        f"Return: the reward per evaluation play (mean over seeds), beside the {name}, so that a reward that pays "
+        "for something else shows.",
         "",
         f"| policy | seeds | median {name} [95 % CI] | IQM {name} [95 % CI] | per-seed scores | "
         f"collisions per play (eval) | return per play (eval) | {name} (0/1/2/...) |",
@@ -473,8 +473,8 @@ def report_markdown(report: dict[str, Any]) -> str:
         lines.append(f"| {algo.upper()} | {len(e['per_seed'])} | {med[0]:.2f} [{med[1]:.2f}, {med[2]:.2f}] | "
                      f"{iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] | {scores} | {e['collisions_per_play']:.2f} | "
                      f"{e['return_per_play']:.2f} | {counts} |")
-    for name, label in (("random", "random"), ("constant", "constant middle action")):
-        r = report.get(name)
+    for baseline_name, label in (("random", "random"), ("constant", "constant middle action")):
+        r = report.get(baseline_name)
         if r:
             counts = "/".join(str(c) for c in r["score_counts"].values())
             lines.append(f"| {label} | {r['episodes']} episodes | {r['score']:.2f} (mean) | | | "

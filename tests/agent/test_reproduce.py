@@ -207,6 +207,7 @@ def test_reproduce_case_b_scores_the_segments_printed(tmp_path: Path, capsys: py
     assert len(read_evals(out / "constant" / "evals.csv")[0]) == 1  # the zero action of case B's 7 values ran
     md = (out / "report.md").read_text()
     assert md.startswith("# Case B, 1 seeds x 1 plays from 1 random plays") and "median segments printed" in md
+    assert "Evaluation segments printed (mean over episodes) per seed" in md
     assert (out / "curves.png").read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(SystemExit, match="case b"):
         main([*argv[:4], "--env", "deepbuilder/BlockStackingLocal-v0", "--out", str(tmp_path / "a")])
