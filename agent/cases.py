@@ -86,10 +86,13 @@ class Case:
     #: ``drops_per_play``, which :meth:`defaults` takes from the env's kwargs)
     paper_settings: Callable[[str, Mapping[str, Any]], dict[str, Any]]
     #: ``deepbuilder reproduce``: the evaluation column a training seed is scored by (its mean over the
-    #: evaluation episodes), its name in the report, the columns of ``evals.csv`` after play, episode and seed,
-    #: and the random plays pre-collected before training by default (the paper's)
+    #: evaluation episodes), its name in the report's text, its axis title, what it is (the report's definition),
+    #: the columns of ``evals.csv`` after play, episode and seed, and the random plays pre-collected before
+    #: training by default (the paper's)
     score: str = ""
+    score_name: str = ""
     score_title: str = ""
+    score_definition: str = ""
     eval_columns: tuple[str, ...] = ()
     precollect_plays: int = 1000
 
@@ -233,7 +236,9 @@ CASE_A = Case(
     export_format=None,
     paper_settings=_defaults_a,
     score="final_stack_blocks",
+    score_name="final stack",
     score_title="final stack [blocks]",
+    score_definition="Final stack: blocks in the tallest connected stack on the play field",
     eval_columns=("return", "final_stack_blocks", "max_stack_blocks", "final_tower_height_m", "collisions",
                   "growths"),
     precollect_plays=1000,  # the paper: 1000 random plays
@@ -371,7 +376,10 @@ CASE_B = Case(
     export_format="glb",
     paper_settings=_defaults_b,
     score="final_segments",
+    score_name="segments printed",
     score_title="segments printed",
+    score_definition="Segments printed: the structure's segment count at the end of the play (the initial blocks "
+    "not counted)",
     eval_columns=("return", "final_segments", "printed", "final_height_m", "height_gain_m", "covered_area_gain_m2",
                   "collisions"),
     precollect_plays=3334,  # the paper: 100k random actions, 30 a play

@@ -375,6 +375,11 @@ def interval(scores: np.ndarray, stat: str, seed: int = 0) -> tuple[float, float
     return point, float(res.confidence_interval.low), float(res.confidence_interval.high)
 
 
+def score_curve(evals: dict[int, list[dict[str, float]]], case: Case) -> dict[int, float]:
+    """``play -> score`` (the mean over that play's evaluation episodes) of one run's ``read_evals``."""
+    return {play: _summarise(eps, case)["score"] for play, eps in sorted(evals.items())}
+
+
 def _summarise(episodes: list[dict[str, float]], case: Case) -> dict[str, float]:
     """The mean of every evaluation column over ``episodes``, with the case's score as ``score`` and the collisions
     as ``collisions_per_play``."""
@@ -395,7 +400,7 @@ def write_report(cfg: ReproduceConfig) -> dict[str, Any]:
         per_seed, curves, finals, train_coll = {}, {}, [], []
         for seed in cfg.seed_list:
             evals = read_evals(run_dir(cfg, algo, seed) / "evals.csv")
-            curves[seed] = {play: _summarise(eps, case)["score"] for play, eps in sorted(evals.items())}
+            curves[seed] = score_curve(evals, case)
             if cfg.plays in evals:
                 per_seed[seed] = _summarise(evals[cfg.plays], case)
                 finals += [e[case.score] for e in evals[cfg.plays]]
@@ -430,18 +435,10 @@ def _train_collisions(plays_csv: Path) -> float:
     return float(np.mean([float(r["collisions"]) for r in last])) if last else math.nan
 
 
-#: what a case's score is, for the report (the first words name it)
-SCORE_TEXT = {
-    "a": ("final stack", "Final stack: blocks in the tallest connected stack on the play field"),
-    "b": ("segments printed", "Segments printed: the structure's segment count at the end of the play (the initial "
-          "blocks not counted)"),
-}
-
-
 def report_markdown(report: dict[str, Any]) -> str:
     cfg = report["config"]
-    case = report.get("case", "a")
-    name, definition = SCORE_TEXT[case]
+    case = case_of_report(report)
+    name, definition = case.score_name, case.score_definition
     kwargs = cfg.get("env_kwargs") or {}
     reward = kwargs.get("reward", "paper")
     scene = kwargs.get("config") or {}
@@ -451,8 +448,8 @@ def report_markdown(report: dict[str, Any]) -> str:
     if kwargs.get("observe") not in (None, "heights"):
         setting += f", observation {kwargs['observe']}"
     lines = [
-        f"# Case {case.upper()}, {cfg['seeds']} seeds x {cfg['plays']} plays from {cfg['precollect_plays']} random "
-        f"plays ({cfg['backend']} backend, {setting})",
+        f"# Case {case.name.upper()}, {cfg['seeds']} seeds x {cfg['plays']} plays from {cfg['precollect_plays']} "
+        f"random plays ({cfg['backend']} backend, {setting})",
         "",
         f"{definition} after {cfg['plays']} plays, the mean over {cfg['eval_episodes']} deterministic episodes on "
         "held-out seeds per training seed; median and IQM over seeds with 95 % percentile-bootstrap intervals. "
@@ -488,9 +485,25 @@ def report_markdown(report: dict[str, Any]) -> str:
 
 
 def case_of_report(report: dict[str, Any]) -> Case:
+    """The case of a report (a report written before case B had no ``case``: case A)."""
     from agent.cases import CASES
 
     return CASES[report.get("case", "a")]
+
+
+def draw_band(ax: Any, curves: dict[Any, dict[int, float]], line_label: str, band_label: str | None = None,
+              colour: str | None = None) -> None:
+    """The median over seeds of ``curves`` (``seed -> play -> score``) on ``ax``, the interquartile range shaded;
+    plays no seed reached are left out. Nothing when there are no points."""
+    plays = sorted({int(p) for c in curves.values() for p in c})
+    if not plays:
+        return
+    grid = np.array([[c.get(p, np.nan) for p in plays] for c in curves.values()], dtype=float)
+    ok = ~np.all(np.isnan(grid), axis=0)
+    xs, g = np.array(plays)[ok], grid[:, ok]
+    ax.fill_between(xs, np.nanpercentile(g, 25, axis=0), np.nanpercentile(g, 75, axis=0), color=colour, alpha=0.3,
+                    label=band_label)
+    ax.plot(xs, np.nanmedian(g, axis=0), color=colour, lw=2, label=line_label)
 
 
 def plot_curves(report: dict[str, Any], path: Path) -> Path:
@@ -504,19 +517,11 @@ def plot_curves(report: dict[str, Any], path: Path) -> Path:
                              squeeze=False)
     rnd = report["random"]
     for ax, algo in zip(axes[0], algos, strict=False):
-        curves = report["algos"][algo]["curves"]
-        plays = sorted({int(p) for c in curves.values() for p in c})
+        curves = {seed: {int(p): v for p, v in c.items()} for seed, c in report["algos"][algo]["curves"].items()}
         for c in curves.values():
-            xs = sorted(int(p) for p in c)
+            xs = sorted(c)
             ax.plot(xs, [c[p] for p in xs], color="0.75", lw=0.8)
-        if plays:
-            grid = np.array([[c.get(p, np.nan) for p in plays] for c in curves.values()], dtype=float)
-            ok = ~np.all(np.isnan(grid), axis=0)
-            xs = np.array(plays)[ok]
-            g = grid[:, ok]
-            ax.fill_between(xs, np.nanpercentile(g, 25, axis=0), np.nanpercentile(g, 75, axis=0), alpha=0.3,
-                            label="IQR over seeds")
-            ax.plot(xs, np.nanmedian(g, axis=0), lw=2, label="median over seeds")
+        draw_band(ax, curves, "median over seeds", "IQR over seeds")
         if rnd:
             ax.axhline(rnd["score"], ls="--", color="k", lw=1, label="random policy")
         ax.set_title(f"{algo.upper()} ({sum(1 for c in curves.values() if c)} seeds with data)")

@@ -29,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agent.cases import Case, case_of
-from agent.reproduce import SCORE_TEXT, interval, read_evals
+from agent.reproduce import draw_band, interval, read_evals, score_curve
 
 
 def case_of_plan(folder: Path) -> Case:
@@ -114,7 +114,7 @@ def main() -> None:
     if any(c is not case for c in found.values()):
         cases = ", ".join(f"{n}: case {c.name}" for n, c in found.items())
         raise SystemExit(f"expected folders of one case, got {cases}")
-    word = SCORE_TEXT[case.name][0]
+    word = case.score_name
     print(f"## case {case.name.upper()} at play {args.at}: {word} per seed, median / IQM over the shared seeds "
           "[95 % CI]\n")
     print(f"| setting | algo | shared seeds | per seed ({word} / collisions / return) | median [CI] | IQM [CI] | "
@@ -142,16 +142,6 @@ def main() -> None:
           + (f" --plot {args.plot}" if args.plot else ""))
 
 
-def curves(folder: Path, algo: str, case: Case) -> tuple[np.ndarray, np.ndarray]:
-    """``(plays (p,), scores (seeds, p))`` of the folder's ``algo`` runs (NaN where a seed has no evaluation)."""
-    per = {seed: {play: float(np.mean([e[case.score] for e in eps]))
-                  for play, eps in read_evals(run / "evals.csv").items()}
-           for seed, run in run_seeds(folder, algo).items()}
-    plays = np.array(sorted({p for c in per.values() for p in c}), dtype=float)
-    grid = np.array([[c.get(int(p), np.nan) for p in plays] for c in per.values()], dtype=float)
-    return plays, grid.reshape(len(per), len(plays))
-
-
 def plot(folders: dict[str, Path], algos: list[str], case: Case, path: Path) -> Path:
     import matplotlib
 
@@ -162,15 +152,10 @@ def plot(folders: dict[str, Path], algos: list[str], case: Case, path: Path) -> 
     for ax, algo in zip(axes[0], algos, strict=True):
         for k, (name, folder) in enumerate(folders.items()):
             colour = f"C{k}"
-            plays, grid = curves(folder, algo, case)
-            ok = ~np.all(np.isnan(grid), axis=0) if grid.size else np.zeros(0, bool)
-            if ok.any():
-                g = grid[:, ok]
-                seeds = int(np.sum(~np.all(np.isnan(g), axis=1)))
-                ax.fill_between(plays[ok], np.nanpercentile(g, 25, axis=0), np.nanpercentile(g, 75, axis=0),
-                                color=colour, alpha=0.25)
-                ax.plot(plays[ok], np.nanmedian(g, axis=0), color=colour, lw=2,
-                        label=f"{name} ({seeds} seeds with data)")
+            curves = {seed: score_curve(read_evals(run / "evals.csv"), case)
+                      for seed, run in run_seeds(folder, algo).items()}
+            seeds = sum(1 for c in curves.values() if c)
+            draw_band(ax, curves, f"{name} ({seeds} seeds with data)", colour=colour)
             rnd = read_evals(folder / "random" / "evals.csv").get(0)
             if rnd:
                 ax.axhline(float(np.mean([e[case.score] for e in rnd])), color=colour, ls="--", lw=1,
