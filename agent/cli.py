@@ -85,9 +85,9 @@ def _env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_o
                    "(case b: '{\"seed_on_table\": false}' forbids seeding on the table)")
     g.add_argument("--action", choices=tuple(ACTIONS), default=None,
                    help="the action parameterisation (sets the scene config's action_mode and pose_height): joints "
-                   "(the paper's), pose (TCP position over the field, lean, yaw, by IK) or, case a, structure (pose "
-                   "with the height as a clearance above what lies under the block) (default: the --config's, else "
-                   "joints)")
+                   "(the paper's), pose (TCP position over the field, lean, yaw, by IK) or structure (pose with the "
+                   "height relative to what lies under the tool: case a, the held block's clearance above it; case "
+                   "b, the candidate's depth into it) (default: the --config's, else joints)")
     g.add_argument("--observe", choices=OBSERVE_CHOICES, default=None,
                    help="case a: what the agent sees -- heights (the paper's 12 x 12 height field) or heights+tip "
                    "(and the tallest stack's top: x, y over the field, height, blocks) (default: heights)")
@@ -160,9 +160,6 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     if args.screenshots:
         config[cases.case_of(env_id).screenshot_config_key] = True
     if getattr(args, "action", None):
-        if args.action == "structure" and cases.case_of(env_id) is not cases.CASE_A:
-            raise SystemExit(f"expected --action joints or pose for case {cases.case_of(env_id).name}, got "
-                             "structure (case a only)")
         config.update(ACTIONS[args.action])
     kwargs: dict[str, Any] = {"config": config}
     if getattr(args, "observe", None):

@@ -1,7 +1,8 @@
 """How often a random action prints in the ``printing`` scene: the share that decides whether anything is learned.
 
-For each action parameterisation (the paper's ``joints`` around a centre pose, and ``pose``: TCP position + bounded
-tilt + yaw + rotation by IK) and with / without permission to seed (``seed_on_table``), uniform random actions in
+For each action parameterisation (the paper's ``joints`` around a centre pose; ``pose``: TCP position + bounded
+tilt + yaw + rotation by IK; ``structure``: the pose with its height read as the candidate's depth into what lies
+under it) and with / without permission to seed (``seed_on_table``), uniform random actions in
 [-1, 1]^7 are played in 30-action episodes from seeded resets (1-3 initial blocks), as an agent's random warm-up
 does. Printed: the share per outcome (collision classes, unreachable, each printability reason, printed) and the
 centre pose candidates of the joints mode (the nozzle straight down 0.25 m over the field centre: every IK
@@ -10,7 +11,7 @@ branch that is collision-free, the case A home pose and UR's zero pose), so the 
 Deformation is ``rigid`` and the observation ``none`` here: neither changes where a random action lands, and the
 run is four times shorter.
 
-    .venv/bin/python bench/printing_action_share.py [--actions 3000] [--only joints|pose] [--default-centre]
+    .venv/bin/python bench/printing_action_share.py [--actions 3000] [--only joints|pose|structure] [--default-centre]
         [--clearance on|off|both]
 
 ``--clearance both`` puts each row beside the same row without the sweep of the print tool along the tool path
@@ -95,7 +96,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--actions", type=int, default=3000)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--only", choices=["joints", "pose"], default=None)
+    ap.add_argument("--only", choices=["joints", "pose", "structure"], default=None)
     ap.add_argument("--default-centre", action="store_true", help="joints: the configured centre pose only")
     ap.add_argument("--clearance", choices=["on", "off", "both"], default="on",
                     help="tool_clearance (the print tool swept along the tool path): on, off (the paper) or both")
@@ -120,6 +121,14 @@ def main() -> None:
                 cfg = base.model_copy(update={"action_mode": "pose", "seed_on_table": seed_on_table,
                                               "tool_clearance": sweep})
                 rows.append((f"pose{'' if sweep else ' no-sweep'}", seed_on_table, *run(cfg, args.actions, args.seed)))
+                print(_line(rows[-1]), flush=True)
+    if args.only in (None, "structure"):
+        for seed_on_table in (True, False):
+            for sweep in sweeps:
+                cfg = base.model_copy(update={"action_mode": "pose", "pose_height": "structure",
+                                              "seed_on_table": seed_on_table, "tool_clearance": sweep})
+                rows.append((f"structure{'' if sweep else ' no-sweep'}", seed_on_table,
+                             *run(cfg, args.actions, args.seed)))
                 print(_line(rows[-1]), flush=True)
     print(f"\n{args.actions} random actions per row, 30-action episodes, 1-3 initial blocks, seed {args.seed}")
     print("command: .venv/bin/python bench/printing_action_share.py " + " ".join(sys.argv[1:]))

@@ -66,8 +66,38 @@ def held_box_extent(rotation: np.ndarray, size: tuple[float, float, float], samp
     """Where a box of ``size : (3,)`` (m) held centred at the TCP with ``rotation : (3, 3)`` reaches: ``xy :
     (samples**2, 2)``, points over its horizontal bounding rectangle relative to the TCP (corners and edges
     included), and the height of its lowest corner relative to the TCP (m, <= 0)."""
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
-    corners = (signs * (0.5 * np.asarray(size, dtype=np.float64))) @ np.asarray(rotation).T
+    corners = box_corners(rotation, size)
     lo, hi = corners[:, :2].min(axis=0), corners[:, :2].max(axis=0)
     gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], samples), np.linspace(lo[1], hi[1], samples), indexing="ij")
     return np.stack([gx.ravel(), gy.ravel()], axis=-1), float(corners[:, 2].min())
+
+
+def box_corners(rotation: np.ndarray, size: tuple[float, float, float]) -> np.ndarray:
+    """The corners ``(8, 3)`` of a box of ``size : (3,)`` (m) centred at the origin and turned by ``rotation :
+    (3, 3)``."""
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=np.float64)
+    return (signs * (0.5 * np.asarray(size, dtype=np.float64))) @ np.asarray(rotation).T
+
+
+def box_underside(rotation: np.ndarray, size: tuple[float, float, float], xy: np.ndarray) -> np.ndarray:
+    """The height, relative to the box's centre, of the underside of a box of ``size : (3,)`` (m) turned by
+    ``rotation : (3, 3)``, on the vertical lines through ``xy : (n, 2)`` (relative to the centre): ``(n,)``, NaN
+    where a line misses the box. Lowering the box until it touches a surface ``s(xy)`` puts its centre at
+    ``max(s - underside)``."""
+    r = np.asarray(rotation, dtype=np.float64)
+    half = 0.5 * np.asarray(size, dtype=np.float64)
+    pts = np.zeros((len(xy), 3))
+    pts[:, :2] = xy
+    c = pts @ r  # the lines' points at z = 0 in the box's frame: (n, 3)
+    d = r[2]  # the vertical in the box's frame: (3,)
+    lo = np.full(len(xy), -np.inf)
+    hi = np.full(len(xy), np.inf)
+    for i in range(3):
+        if abs(d[i]) < 1e-12:
+            lo[np.abs(c[:, i]) > half[i]] = np.nan
+            continue
+        t0, t1 = (-half[i] - c[:, i]) / d[i], (half[i] - c[:, i]) / d[i]
+        lo = np.maximum(lo, np.minimum(t0, t1))
+        hi = np.minimum(hi, np.maximum(t0, t1))
+    return np.where(lo <= hi + 1e-9, lo, np.nan)  # a line through an edge (round-off) still touches it
+

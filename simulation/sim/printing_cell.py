@@ -12,7 +12,10 @@ Actions (7 values in [-1, 1]; values outside are clipped by the caller):
   mapped onto the disc of radius ``max_tilt`` (tilt = max_tilt * min(1, |(a3, a4)|), towards atan2(a4, a3));
   ``a[5]`` the TCP's yaw about the vertical (it picks the wrist's turn, not the candidate's shape); ``a[6]`` the
   candidate's rotation. The joints come from the closed-form IK (:mod:`simulation.sim.ur_ik`), the solution
-  nearest the centre pose; none within the joint limits -> the pose is unreachable.
+  nearest the centre pose; none within the joint limits -> the pose is unreachable. With ``pose_height:
+  "structure"`` ``a[2]`` is instead how deep the candidate's lowest corner reaches into the highest surface under
+  its footprint (the structure, else the table; ``pose_embed_range``): every height of the action then meets what
+  it prints on, as case A's structure-relative drop meets what the block lands on.
 """
 
 from __future__ import annotations
@@ -22,15 +25,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from geometry_service.lib.candidate import rot_z
 from geometry_service.lib.toolpath import ToolPath
 from simulation.sim.cell import Cell, CellSpec, CollisionResult
-from simulation.sim.pose_action import DOWN, PoseRange
+from simulation.sim.heightfield import heights_at
+from simulation.sim.pose_action import DOWN, PoseRange, box_corners, box_underside, held_box_extent
 from simulation.sim.tool_sweep import SweepResult, ToolSweep
 from simulation.sim.ur10 import quat_from_matrix
 from simulation.sim.ur_ik import ik_nearest
 from simulation.worker.scenes.printing_spec import PrintingConfig
 
 PRINT_COLLISION_CLASSES = ("none", "self", "table", "walls_ceiling", "state")
+#: per side, the vertical lines over the candidate's footprint on which ``pose_height="structure"`` finds where it
+#: first touches what lies under it (9 x 9 lines: 1.1-1.6 cm apart for a 9 cm segment)
+UNDERSIDE_SAMPLES = 9
 
 
 @dataclass(frozen=True)
@@ -62,6 +70,9 @@ def action_at(cfg: PrintingConfig, x: float, y: float, z: float, rotation: float
     its tip at ``(x, y, z)`` (m, base frame) and the candidate turned by ``rotation`` (rad); for scripted prints,
     tests and benchmarks. Raises ValueError when the pose lies outside the action's range."""
     rot = rotation / math.radians(cfg.rotation_span_deg)
+    if cfg.action_mode == "pose" and cfg.pose_height == "structure":
+        raise ValueError("expected pose_height table (a TCP height), got structure: its height value is a depth "
+                         "into what lies under the candidate (action_into)")
     if cfg.action_mode == "pose":
         a = [*pose_range(cfg).action_at(x, y, z), rot]
     else:
@@ -78,6 +89,22 @@ def action_at(cfg: PrintingConfig, x: float, y: float, z: float, rotation: float
         a = [*((q - centre) / span).tolist(), rot]
     if max(abs(v) for v in a) > 1.0 + 1e-9:
         raise ValueError(f"expected {(x, y, z)} within the action's range, got the action {a}")
+    return [float(min(1.0, max(-1.0, v))) for v in a]
+
+
+def action_into(cfg: PrintingConfig, x: float, y: float, depth: float, rotation: float = 0.0) -> list[float]:
+    """The 7-value action of ``cfg``'s structure-relative pose mode (``pose_height="structure"``) whose nozzle
+    points straight down over ``(x, y)`` (m, base frame) with the candidate, turned by ``rotation`` (rad), sunk
+    ``depth`` (m) into what lies under it. Raises ValueError outside that mode or the action's range."""
+    if (cfg.action_mode, cfg.pose_height) != ("pose", "structure"):
+        raise ValueError(f"expected action_mode pose with pose_height structure, got {cfg.action_mode} with "
+                         f"{cfg.pose_height}")
+    e0, e1 = cfg.pose_embed_range
+    a = pose_range(cfg).action_at(x, y, 0.0)
+    a[2] = 2 * (depth - e0) / (e1 - e0) - 1
+    a.append(rotation / math.radians(cfg.rotation_span_deg))
+    if max(abs(v) for v in a) > 1.0 + 1e-9:
+        raise ValueError(f"expected {(x, y)} and depth {depth} within the action's range, got the action {a}")
     return [float(min(1.0, max(-1.0, v))) for v in a]
 
 
@@ -106,8 +133,26 @@ class PrintCell:
             q = np.arctan2(np.sin(q), np.cos(q))
             return ActionPose(q, self.cell.tcp_pose(q), rotation)
         tcp = self.poses.tcp(a)
+        if self.cfg.pose_height == "structure":
+            tcp[2, 3] = self._over_structure(tcp, rotation, float(a[2]))
         q = ik_nearest(tcp, self.cell.tcp_offset, self.centre, self.spec.planning_lower, self.spec.planning_upper)
         return ActionPose(q, tcp, rotation)
+
+    def _over_structure(self, tcp: np.ndarray, rotation: float, a_height: float) -> float:
+        """The TCP's z (m) that sinks the candidate the action's depth (``a_height`` in [-1, 1] over
+        ``pose_embed_range``) below where it first touches what lies under it when lowered vertically, for ``tcp :
+        (4, 4)`` (its x, y and lean) and the candidate's ``rotation`` (rad). What lies under it is the state mesh
+        as last set, else the table (z = 0), read by rays that look through the robot."""
+        turn = tcp[:3, :3] @ rot_z(rotation)
+        grid, _ = held_box_extent(turn, self.cfg.segment_size, samples=UNDERSIDE_SAMPLES)
+        offsets = np.vstack([grid, box_corners(turn, self.cfg.segment_size)[:, :2]])  # on a plane a corner touches
+        below = box_underside(turn, self.cfg.segment_size, offsets)
+        hit = ~np.isnan(below)
+        top = self.cfg.volume_height + 0.05
+        under = heights_at(self.cell.client, offsets[hit] + tcp[:2, 3], ray_height=top, ignore=(self.cell.robot,))
+        e0, e1 = self.cfg.pose_embed_range
+        depth = e0 + 0.5 * (e1 - e0) * (a_height + 1.0)
+        return float(np.max(under - below[hit])) - depth
 
     # -- checks -------------------------------------------------------------------------------------------
     def check(self, q: np.ndarray) -> CollisionResult:

@@ -121,8 +121,8 @@ def test_reward_option_reaches_the_env_kwargs() -> None:
 
 
 def test_action_option_sets_the_scene_config() -> None:
-    """--action over --config: the structure action is case A's pose mode with the structure-relative height; case B
-    refuses it; the config reaches a real scene (the in-process env answers with the pose action's TCP)."""
+    """--action over --config: the structure action is the pose mode with the structure-relative height, in either
+    case's scene config; the config reaches a real scene (the in-process env answers with the pose action's TCP)."""
     import gymnasium as gym
     import numpy as np
 
@@ -132,8 +132,8 @@ def test_action_option_sets_the_scene_config() -> None:
     kw = env_kwargs(parser.parse_args(["train", "--local", "--action", "structure", "--config", '{"max_blocks": 30}']))
     assert kw["config"] == {"max_blocks": 30, "action_mode": "pose", "pose_height": "structure"}
     assert env_kwargs(parser.parse_args(["train", "--local", "--action", "pose"]))["config"] == {"action_mode": "pose"}
-    with pytest.raises(SystemExit, match="case a only"):
-        env_kwargs(parser.parse_args(["train", "--local", "--case", "b", "--action", "structure"]))
+    case_b = env_kwargs(parser.parse_args(["train", "--local", "--case", "b", "--action", "structure"]))
+    assert case_b["config"] == {"action_mode": "pose", "pose_height": "structure"}  # the printing scene's keys too
     env = gym.make("deepbuilder/BlockStackingLocal-v0", **kw)
     try:
         env.reset(seed=0)

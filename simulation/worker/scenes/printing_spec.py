@@ -42,6 +42,14 @@ class PrintingConfig(SceneConfig):
     yaw_span_deg: Angle = Field(default=90.0, description="pose mode: TCP yaw about the vertical per unit of action")
     pose_z_range: tuple[Finite, Finite] = Field(default=(0.0, 0.4), description="pose mode: TCP height range, m "
                                                                                "above the table")
+    pose_height: Literal["table", "structure"] = Field(
+        default="table",
+        description="pose mode, what the action's height value means: table -- the TCP's height over "
+                    "pose_z_range; structure -- how deep the candidate sinks below where it first touches what "
+                    "lies under it (the structure, else the table) when lowered vertically, over pose_embed_range")
+    pose_embed_range: tuple[Finite, Finite] = Field(
+        default=(0.0, 0.03), description="pose_height=structure: the candidate's depth into what lies under it, "
+                                           "m (negative: a gap above it)")
     # -- the cell, the play field and volume
     field_center: tuple[Finite, Finite] = Field(default=(-0.75, 0.0), description="play field centre (x, y), m")
     field_size: tuple[Length, Length] = Field(default=(0.5, 0.5), description="play field extent (x, y), m")
@@ -98,6 +106,9 @@ class PrintingConfig(SceneConfig):
                              f"print), got initial_blocks {list(self.initial_blocks)}")
         if self.pose_z_range[0] >= self.pose_z_range[1]:
             raise ValueError(f"expected pose_z_range min < max, got {list(self.pose_z_range)}")
+        e0, e1 = self.pose_embed_range
+        if not -0.1 <= e0 < e1 <= 0.1:
+            raise ValueError(f"expected -0.1 <= pose_embed_range min < max <= 0.1 (m), got {[e0, e1]}")
         if min(self.sdf_shape) < 8 or max(self.sdf_shape) > 128:
             raise ValueError(f"expected sdf_shape sizes within 8..128, got {list(self.sdf_shape)}")
         if any(b > f for b, f in zip(self.block_region, self.field_size, strict=True)):

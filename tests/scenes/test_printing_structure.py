@@ -1,0 +1,96 @@
+"""The ``printing`` scene's structure-relative pose action (``pose_height="structure"``): the action's height value
+is the candidate's depth into what lies under it, so that the candidate meets the table, a block or the last
+segment wherever the TCP stands. Real scenes (pybullet rays, the geometry library's printability)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from simulation.sim.pose_action import box_corners, box_underside, held_box_extent, lean
+from simulation.sim.printing_cell import action_at, action_into
+from simulation.worker.scenes.printing import ActArgs, PrintingConfig, PrintingScene, ResetArgs
+
+SIZE = (0.09, 0.09, 0.09)
+
+
+def make(tmp_path: Path, **cfg: object) -> PrintingScene:
+    base: dict[str, object] = {"encoder": "none", "material": "rigid", "action_mode": "pose",
+                               "pose_height": "structure", "initial_blocks": (1, 1)}
+    base.update(cfg)
+    return PrintingScene(PrintingConfig(**base), tmp_path)  # type: ignore[arg-type]
+
+
+def test_box_underside_upright_and_leaning() -> None:
+    xy = np.array([[0.0, 0.0], [0.04, -0.04], [0.05, 0.0], [0.0, 0.1]])
+    upright = box_underside(np.eye(3), SIZE, xy)
+    assert upright[:2] == pytest.approx([-0.045, -0.045]) and np.isnan(upright[2:]).all()
+    tilt = math.radians(30.0)
+    r = lean(tilt, 0.0)  # the box's z axis leans towards +x
+    centre = box_underside(r, SIZE, np.zeros((1, 2)))[0]
+    assert centre == pytest.approx(-0.045 / math.cos(tilt))
+    corners = box_corners(r, SIZE)
+    below = box_underside(r, SIZE, corners[:, :2])
+    assert below.min() == pytest.approx(corners[:, 2].min())  # on a corner's line the underside is its lowest
+    grid, lowest = held_box_extent(r, SIZE, samples=9)
+    on_grid = box_underside(r, SIZE, grid)
+    assert lowest < np.nanmin(on_grid) < lowest + 1e-3  # a grid line passes near, not through, the lowest edge
+    assert np.isnan(on_grid).sum() < len(grid) / 2  # a leaning box still covers most of its bounding rectangle
+
+
+def test_a_print_lands_on_the_block_then_on_the_segment(tmp_path: Path) -> None:
+    s = make(tmp_path)
+    r = s.reset(ResetArgs(seed=3))
+    x, y, zc = r["blocks"][0]["position"]
+    top = zc + 0.045
+    act = action_into(s.cfg, x, y, 0.01)
+    first = s.act(ActArgs(action=act))
+    assert first["printable"] and first["segment_count"] == 1
+    assert first["tcp_pose"]["position"][2] == pytest.approx(top + 0.045 - 0.01, abs=1e-3)
+    assert first["height_gain"] == pytest.approx(0.08, abs=2e-3)
+    second = s.act(ActArgs(action=act))  # the very same action: now it meets the segment
+    s.close()
+    assert second["printable"] and second["segment_count"] == 2
+    assert second["tcp_pose"]["position"][2] == pytest.approx(first["height_after"] + 0.045 - 0.01, abs=2e-3)
+    assert second["height_gain"] > 0.07
+
+
+def test_the_table_supports_only_with_permission_to_seed(tmp_path: Path) -> None:
+    out = {}
+    for allowed in (True, False):
+        s = make(tmp_path / str(allowed), seed_on_table=allowed)
+        s.reset(ResetArgs(seed=5))
+        out[allowed] = s.act(ActArgs(action=action_into(s.cfg, -0.95, 0.2, 0.005)))
+        s.close()
+    assert out[True]["tcp_pose"]["position"][2] == pytest.approx(0.045 - 0.005, abs=1e-3)
+    assert out[True]["printable"]
+    assert not out[False]["printable"] and out[False]["printability_reason"] == "no_intersection"
+
+
+def test_a_leaning_candidate_still_meets_the_table(tmp_path: Path) -> None:
+    s = make(tmp_path)
+    s.reset(ResetArgs(seed=5))
+    a = action_into(s.cfg, -0.95, 0.2, 0.01)
+    a[3] = 0.5  # a 22.5 deg lean: the lowest edge, not the centre, touches first
+    info = s.act(ActArgs(action=a))
+    s.close()
+    assert info["tcp_tilt"] == pytest.approx(math.radians(22.5), abs=1e-6)
+    assert info["printability_reason"] not in ("no_intersection", "intersection_too_small")
+    t = math.radians(22.5)  # the lowest edge reaches 45 mm (cos t + sin t) below the centre, and sinks 10 mm
+    assert info["tcp_pose"]["position"][2] == pytest.approx(0.045 * (math.cos(t) + math.sin(t)) - 0.01, abs=1e-4)
+
+
+def test_config_and_helpers_refuse_what_does_not_fit(tmp_path: Path) -> None:
+    with pytest.raises(ValidationError, match="pose_embed_range"):
+        PrintingConfig(pose_embed_range=(0.02, 0.01))
+    cfg = PrintingConfig(action_mode="pose", pose_height="structure")
+    with pytest.raises(ValueError, match="pose_height table"):
+        action_at(cfg, -0.75, 0.0, 0.1)
+    with pytest.raises(ValueError, match="pose_height structure"):
+        action_into(PrintingConfig(action_mode="pose"), -0.75, 0.0, 0.01)
+    with pytest.raises(ValueError, match="within the action's range"):
+        action_into(cfg, -0.75, 0.0, 0.2)
