@@ -20,7 +20,12 @@ Rewards: ``paper`` (the default), ``paper+printable`` (``{"proximity_when": "pri
 with a printable candidate) and ``original`` (the authors' code's shaping). The reward a learner is given should
 rank ``columns`` first.
 
-Run: .venv/bin/python bench/case_b_scripted.py [--episodes 10] [--mode joints|pose]
+With ``--mode structure`` (the pose action with ``pose_height: "structure"``: the height value is the candidate's
+depth into what lies under it) the columns and the table spread print 1 cm (0.5 cm) deep wherever they stand, the
+hover is the shallowest depth over the top (it touches, too little to print), and the constant action prints
+wherever the field's centre meets something: on the table with permission to seed, a column of its own.
+
+Run: .venv/bin/python bench/case_b_scripted.py [--episodes 10] [--mode joints|pose|structure]
 """
 
 from __future__ import annotations
@@ -40,12 +45,15 @@ import agent.envs  # noqa: F401  (registers the ids)
 from agent.envs.printing_api import PrintStepInfo
 from agent.reproduce import EVAL_SEED
 from agent.rewards_printing import PrintRewardTerms, make_print_reward_fn
-from simulation.sim.printing_cell import action_at
+from simulation.sim.printing_cell import action_at, action_into
 from simulation.worker.scenes.printing_spec import PrintingConfig
 
 REWARDS: dict[str, Any] = {"paper": "paper", "paper+printable": {"proximity_when": "printable"},
                            "original": "original"}
 POLICIES = ("random", "constant", "columns", "table")
+#: ``--mode``: the scene config of each action parameterisation
+MODES: dict[str, dict[str, str]] = {"joints": {"action_mode": "joints"}, "pose": {"action_mode": "pose"},
+                                    "structure": {"action_mode": "pose", "pose_height": "structure"}}
 OVERLAP = 0.01
 
 
@@ -68,6 +76,7 @@ class Scripted:
 
     def __init__(self, policy: str, cfg: PrintingConfig, blocks: list[dict[str, Any]], rng: np.random.Generator):
         self.policy, self.cfg, self.rng = policy, cfg, rng
+        self.relative = cfg.action_mode == "pose" and cfg.pose_height == "structure"
         self.columns = [(b["position"][0], b["position"][1], b["position"][2] + b["size"][2] / 2) for b in blocks]
         cx, cy = cfg.field_center
         sx, sy = cfg.field_size
@@ -85,7 +94,8 @@ class Scripted:
             while self.columns:
                 x, y, top = self.columns[0]
                 try:
-                    a = action_at(self.cfg, x, y, top + h / 2 - OVERLAP)
+                    a = (action_into(self.cfg, x, y, OVERLAP) if self.relative
+                         else action_at(self.cfg, x, y, top + h / 2 - OVERLAP))
                 except ValueError:  # the column grew out of the action's range
                     self.columns.pop(0)
                     continue
@@ -97,7 +107,8 @@ class Scripted:
             while self.spots:
                 x, y = self.spots.pop(0)
                 try:
-                    return action_at(self.cfg, x, y, h / 2 - 0.005)
+                    return (action_into(self.cfg, x, y, 0.005) if self.relative
+                            else action_at(self.cfg, x, y, h / 2 - 0.005))
                 except ValueError:
                     continue
         return [0.0] * 7
@@ -114,6 +125,9 @@ class Scripted:
             x, y, _ = self.columns[k]
             self.columns[k] = (x, y, top)
             self.hovers = []
+            if self.relative:
+                self.hovers.append(action_into(self.cfg, x, y, self.cfg.pose_embed_range[0]))
+                return
             for dx, dy, z in ((0.12, 0, top - 0.04), (-0.12, 0, top - 0.04), (0, 0.12, top - 0.04),
                               (0, -0.12, top - 0.04), (0, 0, top + 0.05)):
                 try:
@@ -142,7 +156,7 @@ def play(env: Any, scorer: Scorer, cfg: PrintingConfig, policy: str, seed: int) 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--episodes", type=int, default=10, help="held-out seeds per policy and setting")
-    ap.add_argument("--mode", choices=("joints", "pose"), default="joints", help="the action parameterisation")
+    ap.add_argument("--mode", choices=tuple(MODES), default="joints", help="the action parameterisation")
     args = ap.parse_args()
     print(f"## case B, scripted policies ({args.mode} action), {args.episodes} held-out episodes each "
           f"(seeds {EVAL_SEED}..): mean per play\n")
@@ -151,7 +165,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|" + "---|" * len(REWARDS))
     t0 = time.perf_counter()
     for seed_on_table in (True, False):
-        config = {"action_mode": args.mode, "seed_on_table": seed_on_table}
+        config = {**MODES[args.mode], "seed_on_table": seed_on_table}
         cfg = PrintingConfig(**config)
         scorer = Scorer()
         env = gym.make("deepbuilder/PrintingLocal-v0", config=config, reward_fn=scorer)
