@@ -148,8 +148,11 @@ class PrintCell:
         offsets = np.vstack([grid, box_corners(turn, self.cfg.segment_size)[:, :2]])  # on a plane a corner touches
         below = box_underside(turn, self.cfg.segment_size, offsets)
         hit = ~np.isnan(below)
-        top = self.cfg.volume_height + 0.05
-        under = heights_at(self.cell.client, offsets[hit] + tcp[:2, 3], ray_height=top, ignore=(self.cell.robot,))
+        # the rays start just above the structure's top (never inside it, however tall it grew), so that the arm
+        # rarely lies in their way; where it does they look through it
+        highest = float(self._state[0][:, 2].max()) if self._state is not None and len(self._state[0]) else 0.0
+        under = heights_at(self.cell.client, offsets[hit] + tcp[:2, 3], ray_height=max(highest, 0.0) + 0.05,
+                           ignore=(self.cell.robot,))
         e0, e1 = self.cfg.pose_embed_range
         depth = e0 + 0.5 * (e1 - e0) * (a_height + 1.0)
         return float(np.max(under - below[hit])) - depth

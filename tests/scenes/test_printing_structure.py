@@ -43,7 +43,7 @@ def test_box_underside_upright_and_leaning() -> None:
 
 
 def test_a_print_lands_on_the_block_then_on_the_segment(tmp_path: Path) -> None:
-    s = make(tmp_path)
+    s = make(tmp_path, volume_height=0.1)  # the segment rises above the play volume: rays must start above it
     r = s.reset(ResetArgs(seed=3))
     x, y, zc = r["blocks"][0]["position"]
     top = zc + 0.045
