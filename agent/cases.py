@@ -95,6 +95,9 @@ class Case:
     score_definition: str = ""
     eval_columns: tuple[str, ...] = ()
     precollect_plays: int = 1000
+    #: evaluation columns the report's table shows beside the score, as (column, heading, scale): a score that a
+    #: policy can earn in more than one way (case B's segments: a tower, or a low spread) is read beside them
+    report_columns: tuple[tuple[str, str, float], ...] = ()
 
     @property
     def env_ids(self) -> tuple[str, str]:
@@ -383,6 +386,8 @@ CASE_B = Case(
     eval_columns=("return", "final_segments", "printed", "final_height_m", "height_gain_m", "covered_area_gain_m2",
                   "collisions"),
     precollect_plays=3334,  # the paper: 100k random actions, 30 a play
+    report_columns=(("height_gain_m", "height gain (cm)", 100.0),
+                    ("covered_area_gain_m2", "covered-area gain (cm^2)", 1e4)),
 )
 
 CASES: dict[str, Case] = {"a": CASE_A, "b": CASE_B}

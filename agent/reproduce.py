@@ -457,24 +457,29 @@ def report_markdown(report: dict[str, Any]) -> str:
         "for something else shows.",
         "",
         f"| policy | seeds | median {name} [95 % CI] | IQM {name} [95 % CI] | per-seed scores | "
-        f"collisions per play (eval) | return per play (eval) | {name} (0/1/2/...) |",
-        "|---|---|---|---|---|---|---|---|",
+        + "".join(f"{heading} (eval) | " for _, heading, _ in case.report_columns)
+        + f"collisions per play (eval) | return per play (eval) | {name} (0/1/2/...) |",
+        "|---|---|---|---|---|" + "---|" * len(case.report_columns) + "---|---|---|",
     ]
+    blank = "| " * len(case.report_columns)
     for algo, e in report["algos"].items():
         if "median" not in e:
-            lines.append(f"| {algo.upper()} | 0 of {cfg['seeds']} done | | | | | | |")
+            lines.append(f"| {algo.upper()} | 0 of {cfg['seeds']} done | | | | {blank}| | |")
             continue
         med, iqm = e["median"], e["iqm"]
         scores = ", ".join(f"{v['score']:.2f}" for v in e["per_seed"].values())
         counts = "/".join(str(c) for c in e["score_counts"].values())
+        extra = "".join(f"{np.mean([v[col] for v in e['per_seed'].values()]) * scale:.1f} | "
+                        for col, _, scale in case.report_columns)
         lines.append(f"| {algo.upper()} | {len(e['per_seed'])} | {med[0]:.2f} [{med[1]:.2f}, {med[2]:.2f}] | "
-                     f"{iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] | {scores} | {e['collisions_per_play']:.2f} | "
+                     f"{iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] | {scores} | {extra}{e['collisions_per_play']:.2f} | "
                      f"{e['return_per_play']:.2f} | {counts} |")
     for baseline_name, label in (("random", "random"), ("constant", "constant middle action")):
         r = report.get(baseline_name)
         if r:
             counts = "/".join(str(c) for c in r["score_counts"].values())
-            lines.append(f"| {label} | {r['episodes']} episodes | {r['score']:.2f} (mean) | | | "
+            extra = "".join(f"{r[col] * scale:.1f} | " for col, _, scale in case.report_columns)
+            lines.append(f"| {label} | {r['episodes']} episodes | {r['score']:.2f} (mean) | | | {extra}"
                          f"{r['collisions_per_play']:.2f} | {r['return']:.2f} | {counts} |")
     lines += ["", f"Evaluation {name} (mean over episodes) per seed against plays:", ""]
     for algo, e in report["algos"].items():

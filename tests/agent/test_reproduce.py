@@ -208,6 +208,13 @@ def test_reproduce_case_b_scores_the_segments_printed(tmp_path: Path, capsys: py
     md = (out / "report.md").read_text()
     assert md.startswith("# Case B, 1 seeds x 1 plays from 1 random plays") and "median segments printed" in md
     assert "Evaluation segments printed (mean over episodes) per seed" in md
+    table = [line for line in md.splitlines() if line.startswith("| ")]
+    heading = [c.strip() for c in table[0].strip("|").split("|")]
+    gain = heading.index("height gain (cm) (eval)")  # a tower and a low spread of as many segments differ here
+    assert heading.index("covered-area gain (cm^2) (eval)") == gain + 1
+    random_row = [c.strip() for c in next(r for r in table if r.startswith("| random")).strip("|").split("|")]
+    assert float(random_row[gain]) == pytest.approx(100 * np.mean([e["height_gain_m"] for e in rnd]), abs=0.06)
+    assert all(len(r.strip("|").split("|")) == len(heading) for r in table if not r.startswith("|---"))
     assert (out / "curves.png").read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(SystemExit, match="case b"):
         main([*argv[:4], "--env", "deepbuilder/BlockStackingLocal-v0", "--out", str(tmp_path / "a")])
