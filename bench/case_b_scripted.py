@@ -21,9 +21,10 @@ with a printable candidate) and ``original`` (the authors' code's shaping). The 
 rank ``columns`` first.
 
 With ``--mode structure`` (the pose action with ``pose_height: "structure"``: the height value is the candidate's
-depth into what lies under it) the columns and the table spread print 1 cm (0.5 cm) deep wherever they stand, the
-hover is the shallowest depth over the top (it touches, too little to print), and the constant action prints
-wherever the field's centre meets something: on the table with permission to seed, a column of its own.
+depth into what lies under it) the columns and the table spread print 1 cm (0.5 cm) deep wherever they stand; every
+action meets what lies under it, so there is no hover: the columns' last pose (the shallowest depth over the top)
+collides; the constant action prints a column where the field's centre meets a block or free table (with
+permission to seed) and nothing where the print head would run into a block beside it.
 
 Run: .venv/bin/python bench/case_b_scripted.py [--episodes 10] [--mode joints|pose|structure]
 """

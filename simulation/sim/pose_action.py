@@ -100,4 +100,3 @@ def box_underside(rotation: np.ndarray, size: tuple[float, float, float], xy: np
         lo = np.maximum(lo, np.minimum(t0, t1))
         hi = np.minimum(hi, np.maximum(t0, t1))
     return np.where(lo <= hi + 1e-9, lo, np.nan)  # a line through an edge (round-off) still touches it
-

@@ -13,9 +13,9 @@ Actions (7 values in [-1, 1]; values outside are clipped by the caller):
   ``a[5]`` the TCP's yaw about the vertical (it picks the wrist's turn, not the candidate's shape); ``a[6]`` the
   candidate's rotation. The joints come from the closed-form IK (:mod:`simulation.sim.ur_ik`), the solution
   nearest the centre pose; none within the joint limits -> the pose is unreachable. With ``pose_height:
-  "structure"`` ``a[2]`` is instead how deep the candidate's lowest corner reaches into the highest surface under
-  its footprint (the structure, else the table; ``pose_embed_range``): every height of the action then meets what
-  it prints on, as case A's structure-relative drop meets what the block lands on.
+  "structure"`` ``a[2]`` is instead how deep the candidate sinks (``pose_embed_range``) below where it first
+  touches what lies under it -- the structure, else the table -- when lowered vertically: every height of the
+  action then meets what it prints on, as case A's structure-relative drop meets what the block lands on.
 """
 
 from __future__ import annotations
