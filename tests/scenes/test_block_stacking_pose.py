@@ -131,3 +131,5 @@ def test_pose_range_is_validated() -> None:
         BlockStackingConfig(action_mode="pose", pose_height="structure", pose_clearance_range=(0.2, 0.1))
     with pytest.raises(ValidationError):
         BlockStackingConfig(pose_height="above")  # type: ignore[arg-type]
+    with pytest.raises(ValidationError, match="expected action_mode pose with pose_height structure"):
+        BlockStackingConfig(pose_height="structure")  # the joint action has no height value to read

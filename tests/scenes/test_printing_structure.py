@@ -87,6 +87,8 @@ def test_a_leaning_candidate_still_meets_the_table(tmp_path: Path) -> None:
 def test_config_and_helpers_refuse_what_does_not_fit(tmp_path: Path) -> None:
     with pytest.raises(ValidationError, match="pose_embed_range"):
         PrintingConfig(pose_embed_range=(0.02, 0.01))
+    with pytest.raises(ValidationError, match="expected action_mode pose with pose_height structure"):
+        PrintingConfig(pose_height="structure")  # the joint action has no height value to read
     cfg = PrintingConfig(action_mode="pose", pose_height="structure")
     with pytest.raises(ValueError, match="pose_height table"):
         action_at(cfg, -0.75, 0.0, 0.1)

@@ -76,6 +76,9 @@ class BlockStackingConfig(SceneConfig):
         c0, c1 = self.pose_clearance_range
         if not 0.0 <= c0 < c1 <= 1.0:
             raise ValueError(f"expected pose_clearance_range 0 <= min < max <= 1 m, got {[c0, c1]}")
+        if self.pose_height == "structure" and self.action_mode != "pose":
+            raise ValueError("expected action_mode pose with pose_height structure (it reads the pose action's "
+                             f"height value), got action_mode {self.action_mode}")
         return self
 
 

@@ -109,6 +109,9 @@ class PrintingConfig(SceneConfig):
         e0, e1 = self.pose_embed_range
         if not -0.1 <= e0 < e1 <= 0.1:
             raise ValueError(f"expected -0.1 <= pose_embed_range min < max <= 0.1 (m), got {[e0, e1]}")
+        if self.pose_height == "structure" and self.action_mode != "pose":
+            raise ValueError("expected action_mode pose with pose_height structure (it reads the pose action's "
+                             f"height value), got action_mode {self.action_mode}")
         if min(self.sdf_shape) < 8 or max(self.sdf_shape) > 128:
             raise ValueError(f"expected sdf_shape sizes within 8..128, got {list(self.sdf_shape)}")
         if any(b > f for b, f in zip(self.block_region, self.field_size, strict=True)):
