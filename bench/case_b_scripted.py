@@ -77,7 +77,7 @@ class Scripted:
 
     def __init__(self, policy: str, cfg: PrintingConfig, blocks: list[dict[str, Any]], rng: np.random.Generator):
         self.policy, self.cfg, self.rng = policy, cfg, rng
-        self.relative = cfg.action_mode == "pose" and cfg.pose_height == "structure"
+        self.relative = cfg.pose_height == "structure"
         self.columns = [(b["position"][0], b["position"][1], b["position"][2] + b["size"][2] / 2) for b in blocks]
         cx, cy = cfg.field_center
         sx, sy = cfg.field_size

@@ -70,7 +70,7 @@ def action_at(cfg: PrintingConfig, x: float, y: float, z: float, rotation: float
     its tip at ``(x, y, z)`` (m, base frame) and the candidate turned by ``rotation`` (rad); for scripted prints,
     tests and benchmarks. Raises ValueError when the pose lies outside the action's range."""
     rot = rotation / math.radians(cfg.rotation_span_deg)
-    if cfg.action_mode == "pose" and cfg.pose_height == "structure":
+    if cfg.pose_height == "structure":  # the config allows it with the pose action only
         raise ValueError("expected pose_height table (a TCP height), got structure: its height value is a depth "
                          "into what lies under the candidate (action_into)")
     if cfg.action_mode == "pose":
@@ -96,7 +96,7 @@ def action_into(cfg: PrintingConfig, x: float, y: float, depth: float, rotation:
     """The 7-value action of ``cfg``'s structure-relative pose mode (``pose_height="structure"``) whose nozzle
     points straight down over ``(x, y)`` (m, base frame) with the candidate, turned by ``rotation`` (rad), sunk
     ``depth`` (m) into what lies under it. Raises ValueError outside that mode or the action's range."""
-    if (cfg.action_mode, cfg.pose_height) != ("pose", "structure"):
+    if cfg.pose_height != "structure":
         raise ValueError(f"expected action_mode pose with pose_height structure, got {cfg.action_mode} with "
                          f"{cfg.pose_height}")
     e0, e1 = cfg.pose_embed_range
