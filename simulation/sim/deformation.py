@@ -19,7 +19,11 @@ number of damped iterations after each attach; stiffness and damping tuned by ey
   printed onto a sagged structure is at rest as printed. ``link_distance`` is a physical depth: the bond's
   stiffness grows with the number of neighbours it takes in, about independent of the particle spacing while
   the spacing is below it (at one spacing, segments on a thin overlap found no neighbours: take 1.5 spacings or
-  more; 10 mm spacing with the 15 mm default is what the presets were tuned on).
+  more; 10 mm spacing with the 15 mm default is what the presets were tuned on). Optional ``probes`` on the
+  segment's surface (:func:`surface_probes`) link what lies within ``probe_distance`` of its surface too: a
+  segment whose particles lie deep inside it (a sliver of a candidate sunk mostly into what it prints on) touches
+  its support although no particle pair is within ``link_distance`` (found in case B: such a sliver linked to
+  nothing and fell through the table).
 * Weak bonds are reinforced (``Material.min_bond``): a segment on a small contact patch would otherwise swing
   about it like a pendulum for hundreds of iterations (the fit follows a rotation about a nearly point-like set
   of neighbours), never resting within the budget; its neighbours' weights are raised until the fit takes back
@@ -56,6 +60,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from geometry_service.lib.candidate import matrix_to_quat
+from geometry_service.lib.mesh import from_manifold
 from simulation.sim.shape_matching import Bond, Packed, run
 
 logger = logging.getLogger(__name__)
@@ -236,6 +241,27 @@ def particles_in_solid(solid: m3d.Manifold, spacing: float) -> np.ndarray:
                      f"got {len(pts)} (volume {solid.volume():.3g} m^3)")
 
 
+def surface_probes(solid: m3d.Manifold, spacing: float) -> np.ndarray:
+    """Points (k, 3) on the surface of ``solid``: its vertices and a barycentric grid on each triangle, at most
+    ``spacing`` apart along every edge (every surface point lies within ``spacing`` of one)."""
+    h = _positive(spacing, "spacing")
+    if not isinstance(solid, m3d.Manifold) or solid.is_empty():
+        raise ValueError(f"expected a non-empty manifold3d.Manifold, got {type(solid).__name__}"
+                         + (" (empty)" if isinstance(solid, m3d.Manifold) else ""))
+    v, f = from_manifold(solid)
+    tri = v[f]
+    out = [v]
+    edges = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
+    for n in np.unique(np.ceil(edges / h - 1e-9).astype(np.int64)):
+        if n < 2:
+            continue
+        i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
+        keep = i + j <= n
+        bary = np.stack([i[keep], j[keep], n - i[keep] - j[keep]], axis=1) / n  # (m, 3)
+        out.append(np.einsum("mk,tkd->tmd", bary, tri[np.ceil(edges / h - 1e-9) == n]).reshape(-1, 3))
+    return np.concatenate(out)
+
+
 class ClusterSystem:
     """Fixed bodies and shape-matched segment clusters (module docstring); ``iterations`` per :meth:`settle`.
 
@@ -273,17 +299,27 @@ class ClusterSystem:
         self._pack()
         return body
 
-    def add_segment(self, points: object, link_distance: float = 0.015) -> int:
+    def add_segment(self, points: object, link_distance: float = 0.015, probes: object = None,
+                    probe_distance: float | None = None) -> int:
         """Add a printed segment of free particles ``points : (n, 3)`` as a new cluster, linked to every particle
-        of the bodies already added within ``link_distance`` (m) of one of its own; returns the body id."""
+        of the bodies already added within ``link_distance`` (m) of one of its own, and within ``probe_distance``
+        (m; default ``link_distance``) of one of ``probes : (k, 3)`` (points of the segment's surface, see
+        :func:`surface_probes`: they find its contact where its particles lie too far inside, as on a thin
+        addition); returns the body id."""
         pts = _points(points)
         reach = float(link_distance)
         if not (math.isfinite(reach) and reach >= 0.0):
             raise ValueError(f"expected link_distance >= 0 (m), got {link_distance!r}")
+        probe_pts = None if probes is None else _points(probes, "probes")
+        probe_reach = reach if probe_distance is None else float(probe_distance)
+        if not (math.isfinite(probe_reach) and probe_reach >= 0.0):
+            raise ValueError(f"expected probe_distance >= 0 (m), got {probe_distance!r}")
         near = np.zeros(0, dtype=np.int64)
         if len(self._rest):
             found = cKDTree(self._s.x).query_ball_point(pts, r=reach + LINK_TOLERANCE)
             near = np.unique(np.concatenate([np.asarray(f, dtype=np.int64) for f in found]))
+            if probe_pts is not None:
+                near = np.union1d(near, self._near_probes(probe_pts, probe_reach))
         start = len(self._rest)
         body = self._append(pts, fixed=False, links=len(near))
         idx = np.concatenate([np.arange(start, start + len(pts), dtype=np.int64), near])
@@ -302,6 +338,15 @@ class ClusterSystem:
             logger.info("segment %d links to nothing: it will fall", body)
         self._pack()
         return body
+
+    def _near_probes(self, probes: np.ndarray, reach: float) -> np.ndarray:
+        """Indices of the particles within ``reach`` (m) of one of ``probes : (k, 3)``."""
+        lo, hi = probes.min(axis=0) - reach, probes.max(axis=0) + reach
+        box = np.flatnonzero(np.all((self._s.x >= lo) & (self._s.x <= hi), axis=1))
+        if not len(box):
+            return box
+        d, _ = cKDTree(probes).query(self._s.x[box], distance_upper_bound=reach + LINK_TOLERANCE)
+        return box[np.isfinite(d)]
 
     def _pack(self) -> None:
         s = self._s

@@ -6,7 +6,9 @@ The solid is a manifold3d object (no meshes on the way between printability, uni
   (their circumscribed circles are kept apart), fixed in the deformation;
 * printed segments: what :meth:`geometry_service.lib.printability.Printability.addition_world` adds (the segment
   with its 1 mm embedding), clipped to z >= 0 so that nothing reaches into the table; each is one shape-matched
-  particle cluster (:mod:`simulation.sim.deformation`), linked to the particles it touches;
+  particle cluster (:mod:`simulation.sim.deformation`), linked to the particles near its own and near its surface
+  (probes half a spacing apart, reaching ``link_distance`` less half a spacing: as deep as a particle half a
+  spacing inside would, so that a printed segment always links to what it stands on);
 * the table: with ``seed_on_table`` (the paper's permission to seed) a slab under the play field is part of the
   *support* (what a candidate is evaluated against) and fixed particles under a segment printed on it, never part
   of the *structure* (what is measured, observed and collides as the state).
@@ -27,7 +29,14 @@ import numpy as np
 
 from geometry_service.lib import Printability, StateMeasures, ToolPath, closest_point, measure_state
 from geometry_service.lib.mesh import box, from_manifold
-from simulation.sim.deformation import MATERIALS, ClusterSystem, Material, particles_in_box, particles_in_solid
+from simulation.sim.deformation import (
+    MATERIALS,
+    ClusterSystem,
+    Material,
+    particles_in_box,
+    particles_in_solid,
+    surface_probes,
+)
 from simulation.worker.scenes.printing_spec import PrintingConfig
 
 log = logging.getLogger(__name__)
@@ -157,7 +166,13 @@ class Structure:
             under[:3, 3] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -self.spacing / 2]
             self.system.add_fixed(particles_in_box(np.array([hi[0] - lo[0], hi[1] - lo[1], self.spacing]), under,
                                                    self.spacing))
-        cid = self.system.add_segment(pts, link_distance=self.link_distance)
+        # probes on its surface find the contact where its particles lie too deep (a sliver of a candidate mostly
+        # inside the structure): reaching as deep as a particle half a spacing inside would, so no farther sideways
+        cid = self.system.add_segment(pts, link_distance=self.link_distance,
+                                      probes=surface_probes(added, self.spacing / 2),
+                                      probe_distance=max(self.link_distance - self.spacing / 2, self.spacing))
+        if not self.system.links(cid):
+            log.warning("printed segment %d links to nothing: it will fall", len(self.segments))
         self.segments.append(Segment(added, added, result.candidate.layer_frame.copy(),
                                      np.asarray(result.candidate.size, float), cid, toolpath))
         settle = self.system.settle()

@@ -96,3 +96,32 @@ def test_config_and_helpers_refuse_what_does_not_fit(tmp_path: Path) -> None:
         action_into(PrintingConfig(action_mode="pose"), -0.75, 0.0, 0.01)
     with pytest.raises(ValueError, match="within the action's range"):
         action_into(cfg, -0.75, 0.0, 0.2)
+
+
+#: a play that found the fault (random actions about a fixed centre, the scene's defaults): the last action prints
+#: a sliver (a candidate sunk mostly into the column under it, 22 % of it printed) whose 20 mm particles lay 31 mm
+#: from the column's, beyond the 30 mm links, so that it linked to nothing and fell 24 cm in one settle; three such
+#: falls took a structure 16 cm under the table (the health check's "the structure left the cell")
+SLIVER_SEED = 1057
+SLIVER_PLAY = [[1.0, 0.6549, 0.2329, -0.3778, 0.9223, 0.3931, -0.8233],
+               [0.7659, 0.6041, 0.41, -0.4154, 0.9042, -0.0202, -0.8007],
+               [1.0, 0.5519, 0.3227, -0.1711, 0.8165, 0.6173, -0.6087],
+               [0.9109, 0.4796, 0.252, 0.2138, 0.8494, 0.4279, -0.8685],
+               [0.7644, 0.7404, 0.2375, -0.2418, 0.7116, 0.1551, -0.9056],
+               [0.7236, 0.7215, 0.3076, 0.0271, 0.7649, 0.3107, -0.7873],
+               [1.0, 0.6624, 0.304, -0.2211, 0.634, 0.1356, -0.9096]]
+
+
+def test_a_sliver_printed_on_the_column_links_to_it_and_stays(tmp_path: Path) -> None:
+    s = make(tmp_path, material="ninjaflex", initial_blocks=(1, 3))
+    s.reset(ResetArgs(seed=SLIVER_SEED))
+    infos = [s.act(ActArgs(action=a)) for a in SLIVER_PLAY]
+    st = s.structure
+    links = [st.system.links(g.cluster) for g in st.segments]
+    s.close()
+    last = infos[-1]
+    assert last["printable"] and last["segment_count"] == 5
+    assert last["segment_volume"] < 0.3 * float(np.prod(SIZE))  # still the sliver this test is about
+    assert all(n > 0 for n in links)
+    assert last["displacement_max"] < 0.01  # nothing fell
+    assert last["height_gain"] > 0.05 and s.check_health() is None

@@ -9,6 +9,7 @@ from pathlib import Path
 import manifold3d as m3d
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from geometry_service.lib.booleans import PrintState
 from geometry_service.lib.mesh import box
@@ -21,6 +22,7 @@ from simulation.sim.deformation import (
     Material,
     particles_in_box,
     particles_in_solid,
+    surface_probes,
 )
 from simulation.sim.shape_matching import POLAR_ITERATIONS, polar_rotation, quat_matrices
 
@@ -135,6 +137,41 @@ def test_unlinked_segment_falls() -> None:
     assert not res.rested and res.max_speed == pytest.approx(terminal, rel=0.05)
     assert d > 0.1 and angle < 1e-9  # falls straight down, without turning
     assert np.allclose(sys_.displacements()[0], [d])
+
+
+def test_surface_probes_find_a_contact_the_particles_miss() -> None:
+    # 20 mm particles, 15 mm links: the cube's lowest particles are 18 mm above the block's highest ones, so that
+    # its particles alone find nothing to link to although it stands on the block; probes on its surface do
+    def on_block(probes: bool) -> tuple[ClusterSystem, int]:
+        sys_ = ClusterSystem(NINJAFLEX)
+        sys_.add_fixed(particles_in_box(CUBE, frame(z=0.045), 0.02))
+        pts = particles_in_box(CUBE, frame(z=0.135), 0.02)
+        extra = {"probes": surface_probes(box(CUBE, frame(z=0.135)), 0.01)} if probes else {}
+        return sys_, sys_.add_segment(pts, link_distance=0.015, **extra)
+
+    loose, s1 = on_block(False)
+    held, s2 = on_block(True)
+    assert loose.links(s1) == 0 and not loose.settle().rested
+    assert held.links(s2) == 25  # the block's top layer of 5 x 5 particles, 9 mm under the cube's face
+    res = held.settle()
+    assert res.rested and held.displacement(s2)[0] < 0.002
+
+
+def test_surface_probes_cover_the_surface() -> None:
+    t = frame(0.1, -0.2, 0.3)
+    solid = box(CUBE, t).rotate((10.0, 20.0, 30.0))
+    probes = surface_probes(solid, 0.01)
+    rng = np.random.default_rng(0)
+    v, f = (np.asarray(a) for a in (solid.to_mesh().vert_properties, solid.to_mesh().tri_verts))
+    tri = v[f.astype(np.int64)][:, :, :3]
+    uv = rng.uniform(0, 1, (500, 2))
+    uv = np.where(uv.sum(axis=1, keepdims=True) > 1, 1 - uv, uv)
+    k = rng.integers(0, len(tri), 500)
+    points = tri[k, 0] + uv[:, :1] * (tri[k, 1] - tri[k, 0]) + uv[:, 1:] * (tri[k, 2] - tri[k, 0])
+    d, _ = cKDTree(probes).query(points)
+    assert d.max() < 0.01  # every surface point within the spacing of a probe
+    lo, hi = np.asarray(solid.bounding_box()).reshape(2, 3)
+    assert np.all(probes >= lo - 1e-9) and np.all(probes <= hi + 1e-9)
 
 
 def test_segment_carried_by_another_loads_it() -> None:
@@ -259,6 +296,9 @@ def test_particles_in_solid_samples_a_grid_inside() -> None:
     (lambda s: particles_in_box(CUBE, np.eye(3), 0.01), "frame : (4, 4)"),
     (lambda s: particles_in_box(CUBE, np.eye(4), 0.0), "spacing > 0"),
     (lambda s: particles_in_solid(m3d.Manifold(), 0.01), "non-empty"),
+    (lambda s: surface_probes(m3d.Manifold(), 0.01), "non-empty"),
+    (lambda s: s.add_segment(np.zeros((8, 3)), probes=np.zeros((3, 2))), "probes : (n, 3)"),
+    (lambda s: s.add_segment(np.zeros((8, 3)), probes=np.zeros((3, 3)), probe_distance=-1.0), "probe_distance"),
     (lambda s: Material("bad", stiffness=1.5), "stiffness in (0, 1]"),
     (lambda s: Material("bad", damping=float("nan")), "damping"),
 ])
