@@ -43,7 +43,8 @@ def soak(scene: PrintingScene, way: str, episodes: int, noise: float, seed: int)
     """Play ``episodes`` seeded episodes of ``way`` (``random`` or ``scatter``); the counts and offending plays."""
     rng = np.random.default_rng(seed)
     counts = {"episodes": 0, "acts": 0, "prints": 0, "unhealthy": 0, "unlinked": 0, "fallen": 0}
-    lowest, worst_move, offending = 0.0, 0.0, []
+    lowest, worst_move = 0.0, 0.0
+    offending: list[dict[str, Any]] = []
     for ep in range(episodes):
         reset_seed = seed * 100_000 + ep
         scene.reset(ResetArgs(seed=reset_seed))
