@@ -31,6 +31,7 @@ import csv
 import json
 import logging
 import math
+import signal
 import time
 from collections.abc import Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -44,6 +45,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from agent.cases import Case, case_of
 from agent.logs import keep_rows
+from services.process import set_parent_death_signal
 
 logger = logging.getLogger(__name__)
 
@@ -300,6 +302,13 @@ def _lines(path: Path) -> int:
         return max(0, sum(1 for _ in fh) - 1)
 
 
+def job_pool(jobs: int) -> ProcessPoolExecutor:
+    """``jobs`` spawned processes that end with this one: a killed ``reproduce`` (SIGTERM, SIGKILL, Ctrl-C) leaves
+    no run training on into its folder beside the next one that continues it (Linux: a parent-death signal)."""
+    return ProcessPoolExecutor(max_workers=max(1, int(jobs)), mp_context=get_context("spawn"),
+                               initializer=set_parent_death_signal, initargs=(signal.SIGTERM,))
+
+
 def reproduce(cfg: ReproduceConfig, progress: bool = True) -> dict[str, Any]:
     """Run every missing step (``cfg.jobs`` at a time, each in its own process), then write the report."""
     from tqdm import tqdm
@@ -311,8 +320,7 @@ def reproduce(cfg: ReproduceConfig, progress: bool = True) -> dict[str, Any]:
     total = len(buffer_seeds(cfg)) * cfg.precollect_plays + len(cfg.seed_list) * len(cfg.algos) * cfg.plays
     bar = tqdm(total=total, initial=plays_done(cfg), unit="play", disable=not progress,
                desc=f"case {cfg.case.name.upper()}")
-    ctx = get_context("spawn")
-    with ProcessPoolExecutor(max_workers=max(1, cfg.jobs), mp_context=ctx) as pool:
+    with job_pool(cfg.jobs) as pool:
         pending: dict[Future[str], tuple[str, str, int]] = {pool.submit(_task, "baseline", cfg, "", 0): ("b", "", 0)}
         for seed in buffer_seeds(cfg):
             pending[pool.submit(_task, "precollect", cfg, "", seed)] = ("precollect", "", seed)

@@ -43,6 +43,7 @@ import logging
 import math
 import multiprocessing as mp
 import os
+import signal
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -56,6 +57,7 @@ from geometry_service.lib import Grid, PrintParams, evaluate, from_manifold, pla
 from geometry_service.lib.mesh import box
 from geometry_service.lib.scenarios import random_supported_candidate
 from services.errors import InvalidInput
+from services.process import set_parent_death_signal
 from simulation.sim.structure import Structure
 from simulation.state.grid import play_volume_grid, state_sdf
 from simulation.worker.scenes.printing_spec import PrintingConfig
@@ -454,7 +456,7 @@ def generate(out: Path | str, count: int, val_count: int, *, seed: int = 0, val_
         else:
             with _single_thread_env():
                 ctx = mp.get_context("spawn")
-                pool = ctx.Pool(workers)
+                pool = ctx.Pool(workers, initializer=set_parent_death_signal, initargs=(signal.SIGTERM,))
             with pool:
                 for result in pool.imap(_work, tasks, chunksize=1):  # in order: shards follow the indices
                     take(result)

@@ -218,3 +218,43 @@ def test_reproduce_case_b_scores_the_segments_printed(tmp_path: Path, capsys: py
     assert (out / "curves.png").read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(SystemExit, match="case b"):
         main([*argv[:4], "--env", "deepbuilder/BlockStackingLocal-v0", "--out", str(tmp_path / "a")])
+
+
+KILLED_PARENT = """
+import os, sys, time
+sys.path.insert(0, {root!r})
+from agent.reproduce import job_pool
+pool = job_pool(1)
+print(pool.submit(os.getpid).result(), flush=True)
+pool.submit(time.sleep, 120)
+time.sleep(120)
+"""
+
+
+def test_the_runs_end_with_a_killed_reproduce() -> None:
+    # a reproduce killed by a signal used to leave its runs training on (and writing into their folders) beside
+    # the next reproduce that continued the plan; its job processes now get SIGTERM when it dies
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import psutil
+
+    root = str(Path(__file__).resolve().parents[2])
+    parent = subprocess.Popen([sys.executable, "-c", KILLED_PARENT.format(root=root)], stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        assert parent.stdout is not None
+        child = psutil.Process(int(parent.stdout.readline()))
+        assert child.is_running() and child.ppid() == parent.pid
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(10)
+        deadline = time.monotonic() + 15
+        while time.monotonic() < deadline and child.is_running() and child.status() != psutil.STATUS_ZOMBIE:
+            time.sleep(0.1)
+        assert not child.is_running() or child.status() == psutil.STATUS_ZOMBIE
+    finally:
+        if parent.poll() is None:
+            os.kill(parent.pid, signal.SIGKILL)
