@@ -42,9 +42,11 @@ def observation_size(encoder: str, sdf_shape: tuple[int, int, int] = (64, 64, 64
         return sum(sdf_shape) * _CP_RANKS[encoder]
     if encoder in _CAE_SIZES:
         return _CAE_SIZES[encoder]
+    if encoder.startswith("heights") and encoder[7:].isdigit():
+        return int(encoder[7:]) ** 2
     if encoder == "raw":
         return int(np.prod(sdf_shape))
-    raise ValueError(f"expected an encoder in {[*_CP_RANKS, *_CAE_SIZES, 'raw']} for the env (it needs an "
+    raise ValueError(f"expected an encoder in {[*_CP_RANKS, *_CAE_SIZES, 'raw', 'heights16']} for the env (it needs an "
                      f"observation), got {encoder!r}")
 
 

@@ -10,11 +10,12 @@ from simulation.state.encoders import (
     CAEEncoder,
     CPEncoder,
     Encoder,
+    HeightsEncoder,
     RawEncoder,
     from_wire,
     make_encoder,
     shipped_weights,
 )
 
-__all__ = ["ENCODERS", "SHIPPED_WEIGHTS_DIR", "CAEEncoder", "CPEncoder", "Encoder", "RawEncoder", "from_wire",
-           "make_encoder", "shipped_weights"]
+__all__ = ["ENCODERS", "SHIPPED_WEIGHTS_DIR", "CAEEncoder", "CPEncoder", "Encoder", "HeightsEncoder", "RawEncoder",
+           "from_wire", "make_encoder", "shipped_weights"]

@@ -15,6 +15,8 @@ name       values out    what
 ``cp12``   3 x 64 x 12   CP rank 12 (2304 values); no weights
 ``cae144`` 144           the paper's CAE bottleneck (:mod:`simulation.state.cae`); shipped weights or a file
 ``cae256`` 256           the same with a 256-wide bottleneck; shipped weights or a file
+``heights16`` 16 x 16    not the paper's: the structure's height field, per cell of a 16 x 16 grid over the play
+                         field the z of its highest surface (:class:`HeightsEncoder`); no weights
 =========  ============  =======================================================================================
 
 Shipped weights: ``cae144`` / ``cae256`` without a ``weights`` path load the project's trained weights,
@@ -64,7 +66,7 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 #: the encoder names :func:`make_encoder` knows
-ENCODERS: tuple[str, ...] = ("raw", "cp1", "cp4", "cp12", "cae144", "cae256")
+ENCODERS: tuple[str, ...] = ("raw", "cp1", "cp4", "cp12", "cae144", "cae256", "heights16")
 #: where the project's trained CAE weights ship (``cae144.pt``, ``cae256.pt``; see its README)
 SHIPPED_WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 #: the grid the paper encodes (and the only one the CAE architecture takes)
@@ -331,6 +333,58 @@ def _normalise_cp(factors: Sequence[np.ndarray]) -> list[np.ndarray]:
     return [f[:, order] * scale for f in (a, b, c)]
 
 
+class HeightsEncoder(Encoder):
+    """``heights<n>``: the height field of the structure, ``n x n`` values (x-major): per cell of an ``n x n``
+    grid over the SDF grid's x-y extent, the largest z (m, world) of the structure's upper surface over the SDF's
+    voxel columns in it, 0 (the table top) where nothing stands; tops above the grid read its top.
+
+    Not one of the paper's encodings: a spatial one that a small policy can read where to print from (the top of a
+    tower is the largest value, where it stands its cell), as case A's height-field observation. The surface in a
+    column is where the SDF crosses zero below its highest negative voxel (linear between the two voxels: to a
+    fraction of a voxel). Needs the grid's z extent (``grid_bounds : (2, 3)``), and ``n`` must divide the grid's
+    x and y sizes. No decode: it keeps no more than the tops.
+    """
+
+    def __init__(self, n: int, grid_shape: Sequence[int] = DEFAULT_GRID_SHAPE,
+                 grid_bounds: Sequence[Sequence[float]] | np.ndarray | None = None) -> None:
+        self.grid_shape = _grid_shape(grid_shape)
+        nx, ny, nz = self.grid_shape
+        if not isinstance(n, int) or n < 1 or nx % n or ny % n:
+            raise ValueError(f"expected a heights grid n that divides the SDF grid's x and y sizes {nx}, {ny}, "
+                             f"got {n!r}")
+        if grid_bounds is None:
+            raise ValueError("heights: expected grid_bounds (2, 3) (the SDF grid's extent: its z axis), got None")
+        b = np.asarray(grid_bounds, dtype=np.float64)
+        if b.shape != (2, 3) or not np.all(np.isfinite(b)) or not b[1, 2] > b[0, 2]:
+            raise ValueError(f"heights: expected grid_bounds (2, 3) finite, lower z below upper, got {b.tolist()}")
+        self.n, self.bounds = n, b
+        self.z = np.linspace(b[0, 2], b[1, 2], nz)
+        self.name = f"heights{n}"
+        self.size = n * n
+
+    def parameters(self) -> dict[str, Any]:
+        return {"n": self.n, "grid_bounds": self.bounds.tolist(), "units": "m (world z), 0 where empty"}
+
+    def encode(self, sdf: np.ndarray) -> np.ndarray:
+        """``sdf : grid_shape`` -> ``(n * n,)`` float32, the cells' top z, x-major."""
+        x = self._check_sdf(sdf)
+        nx, ny, nz = self.grid_shape
+        inside = x <= 0.0
+        # the highest inside voxel of every column (-1 where none)
+        top = np.where(inside.any(axis=2), nz - 1 - np.argmax(inside[:, :, ::-1], axis=2), -1)
+        k = np.clip(top, 0, nz - 1)
+        above = np.clip(k + 1, 0, nz - 1)
+        d0 = np.take_along_axis(x, k[..., None], axis=2)[..., 0]
+        d1 = np.take_along_axis(x, above[..., None], axis=2)[..., 0]
+        dz = self.z[1] - self.z[0] if nz > 1 else 0.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.where((above > k) & (d1 > d0), -d0 / (d1 - d0), 0.0)
+        z = np.where(top >= 0, self.z[k] + np.clip(frac, 0.0, 1.0) * dz, 0.0)
+        z = np.maximum(z, 0.0)
+        c = self.n
+        return z.reshape(c, nx // c, c, ny // c).max(axis=(1, 3)).reshape(-1).astype(np.float32)
+
+
 class CAEEncoder(Encoder):
     """``cae<latent>``: the paper's convolutional autoencoder (:class:`simulation.state.cae.CAE`), ``latent`` 144
     or 256 values out, from a trained weights file (see :func:`simulation.state.cae.save_weights`).
@@ -405,6 +459,8 @@ def make_encoder(name: str, grid_shape: Sequence[int] = DEFAULT_GRID_SHAPE, weig
         return RawEncoder(grid_shape)
     if name.startswith("cp"):
         return CPEncoder(int(name[2:]), grid_shape)
+    if name.startswith("heights"):
+        return HeightsEncoder(int(name[7:]), grid_shape, grid_bounds)
     return CAEEncoder(int(name[3:]), grid_shape, weights, grid_bounds=grid_bounds)
 
 

@@ -139,3 +139,18 @@ def test_scene_refuses_bad_action_through_http_with_422(manager_url: str) -> Non
     finally:
         client.delete(f"/instances/{inst['id']}")
         client.close()
+
+
+def test_the_heights_encoder_gives_a_256_value_observation() -> None:
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("deepbuilder/PrintingLocal-v0", config={**CONFIG, "encoder": "heights16"}, obs_noise_std=0.0)
+    try:
+        assert env.observation_space.shape == (observation_size("heights16"),) == (256,)
+        check_env(env.unwrapped, skip_render_check=True)
+        obs, info = env.reset(seed=5)
+        (fx, fy), (sx, sy) = PrintingConfig().field_center, PrintingConfig().field_size
+        x, y, _ = info["blocks"][0]["position"]
+        assert obs.reshape(16, 16)[int((x - fx + sx / 2) / sx * 16), int((y - fy + sy / 2) / sy * 16)] > 0.085
+    finally:
+        env.close()

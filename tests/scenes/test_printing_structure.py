@@ -125,3 +125,20 @@ def test_a_sliver_printed_on_the_column_links_to_it_and_stays(tmp_path: Path) ->
     assert all(n > 0 for n in links)
     assert last["displacement_max"] < 0.01  # nothing fell
     assert last["height_gain"] > 0.05 and s.check_health() is None
+
+
+def test_the_heights_observation_shows_where_the_block_stands_and_what_was_printed(tmp_path: Path) -> None:
+    from simulation.state.encoders import from_wire
+
+    s = make(tmp_path, encoder="heights16")
+    r = s.reset(ResetArgs(seed=3))
+    x, y, _ = r["blocks"][0]["position"]
+    (fx, fy), (sx, sy) = s.cfg.field_center, s.cfg.field_size
+    cell = (int((x - fx + sx / 2) / sx * 16), int((y - fy + sy / 2) / sy * 16))
+    z0 = from_wire(r["observation"], encoder="heights16").reshape(16, 16)
+    assert z0[cell] == pytest.approx(0.09, abs=0.005) and z0.max() == pytest.approx(0.09, abs=0.005)
+    info = s.act(ActArgs(action=action_into(s.cfg, x, y, 0.01)))
+    s.close()
+    z1 = from_wire(info["observation"], encoder="heights16").reshape(16, 16)
+    assert info["printable"]
+    assert z1[cell] == pytest.approx(info["height_after"], abs=0.005) and z1[cell] > z0[cell] + 0.07

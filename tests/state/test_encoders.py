@@ -357,3 +357,38 @@ def test_raw_and_cp_workers_do_not_load_torch() -> None:
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert int(out.stdout.split()[-1]) < 150 * 2**20  # measured about 85 MB
+
+
+# --- heights ----------------------------------------------------------------------------------------------
+
+
+def test_heights_reads_the_tops_of_boxes_where_they_stand() -> None:
+    from geometry_service.lib.sdf import boxes_sdf_grid
+
+    grid = Grid([[-0.25, -0.25, -0.02], [0.25, 0.25, 0.5]], (64, 64, 64))
+    frames = np.tile(np.eye(4), (2, 1, 1))
+    frames[0, :3, 3] = [-0.1, 0.1, 0.045]  # a 9 cm block on the table
+    frames[1, :3, 3] = [0.12, -0.08, 0.15]  # a 30 cm column
+    sdf = boxes_sdf_grid(np.array([[0.09, 0.09, 0.09], [0.06, 0.06, 0.3]]), frames, grid)
+    enc = make_encoder("heights16", (64, 64, 64), grid_bounds=grid.bounds)
+    z = enc.encode(sdf).reshape(16, 16)
+    assert enc.size == 256 and z.shape == (16, 16)
+
+    def cell(x: float, y: float) -> tuple[int, int]:
+        return int((x + 0.25) / 0.5 * 16), int((y + 0.25) / 0.5 * 16)
+
+    assert z[cell(-0.1, 0.1)] == pytest.approx(0.09, abs=1e-3)  # the block's top, to a fraction of a voxel
+    assert z[cell(0.12, -0.08)] == pytest.approx(0.30, abs=1e-3)
+    assert z[cell(0.2, 0.2)] == 0.0 and z[cell(-0.2, -0.2)] == 0.0  # nothing stands there: the table
+    assert np.count_nonzero(z) < 30  # two footprints of 3 x 3 and 2 x 2 cells, and their edges
+    assert z.max() == z[cell(0.12, -0.08)]  # the tower is the largest value, where it stands
+
+
+def test_heights_refuses_what_it_cannot_read() -> None:
+    with pytest.raises(ValueError, match="grid_bounds"):
+        make_encoder("heights16", (64, 64, 64))
+    with pytest.raises(ValueError, match="divides"):
+        make_encoder("heights16", (60, 60, 60), grid_bounds=[[0, 0, 0], [1, 1, 1]])
+    enc = make_encoder("heights16", (64, 64, 64), grid_bounds=[[0, 0, 0], [1, 1, 1]])
+    with pytest.raises(NotImplementedError):
+        enc.decode(np.zeros(256))

@@ -21,7 +21,7 @@ Angle = Annotated[float, Field(ge=0.0, le=180.0)]
 #: of uniform random actions (0.9 % with permission to seed, 0.1 % without; the case A home pose and UR's zero pose:
 #: 0 and 0.07 %)
 CENTRE_POSE = (-0.2204, -1.0889, 1.2600, 1.3997, 1.5708, -1.7912)
-ENCODERS = ("cp1", "cp4", "cp12", "raw", "cae144", "cae256", "none")
+ENCODERS = ("cp1", "cp4", "cp12", "raw", "cae144", "cae256", "heights16", "none")
 
 
 class PrintingConfig(SceneConfig):
@@ -75,9 +75,10 @@ class PrintingConfig(SceneConfig):
     link_distance: float = Field(default=0.03, gt=0.0, le=0.2, description="particles this close link clusters "
                                  "(above particle_spacing, so that a segment links to what it stands on)")
     # -- observation
-    encoder: Literal["cp1", "cp4", "cp12", "raw", "cae144", "cae256", "none"] = Field(
+    encoder: Literal["cp1", "cp4", "cp12", "raw", "cae144", "cae256", "heights16", "none"] = Field(
         default="cp4", description="what the reply's observation holds: a CP decomposition of the SDF (cp*), the "
-                                   "SDF itself (raw, float16 base64), the paper's CAE (cae*, needs trained weights) "
+                                   "SDF itself (raw, float16 base64), the paper's CAE (cae*, needs trained weights), "
+                                   "the structure's height field over a 16 x 16 grid (heights16, not the paper's) "
                                    "or nothing")
     encoder_weights: str | None = Field(default=None, description="weights file of a cae encoder")
     # -- planning (as case A)
