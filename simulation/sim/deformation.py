@@ -251,14 +251,13 @@ def surface_probes(solid: m3d.Manifold, spacing: float) -> np.ndarray:
     v, f = from_manifold(solid)
     tri = v[f]
     out = [v]
-    edges = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
-    for n in np.unique(np.ceil(edges / h - 1e-9).astype(np.int64)):
-        if n < 2:
-            continue
+    # each triangle's longest edge in steps of at most h (a triangle no longer than h: its vertices suffice)
+    steps = np.ceil(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1) / h - 1e-9).astype(np.int64)
+    for n in np.unique(steps[steps >= 2]):
         i, j = np.meshgrid(np.arange(n + 1), np.arange(n + 1), indexing="ij")
         keep = i + j <= n
         bary = np.stack([i[keep], j[keep], n - i[keep] - j[keep]], axis=1) / n  # (m, 3)
-        out.append(np.einsum("mk,tkd->tmd", bary, tri[np.ceil(edges / h - 1e-9) == n]).reshape(-1, 3))
+        out.append(np.einsum("mk,tkd->tmd", bary, tri[steps == n]).reshape(-1, 3))
     return np.concatenate(out)
 
 

@@ -7,8 +7,8 @@ The solid is a manifold3d object (no meshes on the way between printability, uni
 * printed segments: what :meth:`geometry_service.lib.printability.Printability.addition_world` adds (the segment
   with its 1 mm embedding), clipped to z >= 0 so that nothing reaches into the table; each is one shape-matched
   particle cluster (:mod:`simulation.sim.deformation`), linked to the particles near its own and near its surface
-  (probes half a spacing apart, reaching ``link_distance`` less half a spacing: as deep as a particle half a
-  spacing inside would, so that a printed segment always links to what it stands on);
+  (probes half a spacing apart, reaching ``link_distance`` less half a spacing, at least a spacing: as deep as a
+  particle half a spacing inside would, so that a printed segment always links to what it stands on);
 * the table: with ``seed_on_table`` (the paper's permission to seed) a slab under the play field is part of the
   *support* (what a candidate is evaluated against) and fixed particles under a segment printed on it, never part
   of the *structure* (what is measured, observed and collides as the state).
