@@ -31,10 +31,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from agent.cli import ACTIONS
 from simulation.worker.scenes.printing import ActArgs, PrintingConfig, PrintingScene, ResetArgs
 
-MODES: dict[str, dict[str, str]] = {"joints": {"action_mode": "joints"}, "pose": {"action_mode": "pose"},
-                                    "structure": {"action_mode": "pose", "pose_height": "structure"}}
 #: a segment that moved more than this (m) counts as fallen
 FALL = 0.05
 
@@ -78,10 +77,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--episodes", type=int, default=150, help="plays per way")
     ap.add_argument("--noise", type=float, default=0.15, help="scatter: the noise's standard deviation")
-    ap.add_argument("--mode", choices=sorted(MODES), default="structure", help="the action parameterisation")
+    ap.add_argument("--mode", choices=sorted(ACTIONS), default="structure", help="the action parameterisation")
     ap.add_argument("--seed", type=int, default=7)
     args = ap.parse_args()
-    cfg = PrintingConfig(encoder="none", **MODES[args.mode])  # type: ignore[arg-type]
+    cfg = PrintingConfig(encoder="none", **ACTIONS[args.mode])  # type: ignore[arg-type]
     print(f"command: .venv/bin/python bench/printing_soak.py --episodes {args.episodes} --noise {args.noise} "
           f"--mode {args.mode} --seed {args.seed}")
     with tempfile.TemporaryDirectory() as tmp:

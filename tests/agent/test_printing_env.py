@@ -11,6 +11,7 @@ import gymnasium as gym
 import httpx
 import numpy as np
 import pytest
+from gymnasium.utils.env_checker import check_env
 
 from agent.envs import ENV_IDS
 from agent.envs.printing import PrintingEnv, observation_size
@@ -142,8 +143,6 @@ def test_scene_refuses_bad_action_through_http_with_422(manager_url: str) -> Non
 
 
 def test_the_heights_encoder_gives_a_256_value_observation() -> None:
-    from gymnasium.utils.env_checker import check_env
-
     env = gym.make("deepbuilder/PrintingLocal-v0", config={**CONFIG, "encoder": "heights16"}, obs_noise_std=0.0)
     try:
         assert env.observation_space.shape == (observation_size("heights16"),) == (256,)

@@ -6,9 +6,15 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 import pytest
 
 from agent.reproduce import EVAL_SEED, ReproduceConfig, interval, read_evals, reproduce, run_dir
@@ -234,14 +240,6 @@ time.sleep(120)
 def test_the_runs_end_with_a_killed_reproduce() -> None:
     # a reproduce killed by a signal used to leave its runs training on (and writing into their folders) beside
     # the next reproduce that continued the plan; its job processes now get SIGTERM when it dies
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    import psutil
-
     root = str(Path(__file__).resolve().parents[2])
     parent = subprocess.Popen([sys.executable, "-c", KILLED_PARENT.format(root=root)], stdout=subprocess.PIPE,
                               text=True)
