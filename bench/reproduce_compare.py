@@ -10,10 +10,16 @@ so that two settings are compared on the same seeds. With two folders, the paire
 
 ``--plot PNG`` draws the folders' evaluation curves, one panel per algorithm, one line per folder (the median over
 its seeds, the interquartile range shaded) and its random baseline dashed: case B's two plans with and without
-permission to seed give the paper's Fig. 14.
+permission to seed give the paper's Fig. 14. A folder without runs of an algorithm sits out that algorithm's rows
+and panel.
+
+``NAME=PATH@ALGO`` picks one algorithm of a folder, so that runs of two algorithms (or of one algorithm in two
+plans) are compared as settings on the same seeds: every entry then names its algorithm, the table has one group
+(paired with two entries) and the plot one panel.
 
     .venv/bin/python bench/reproduce_compare.py paper=runs/case-a-sbx structure=runs/case-a-structure --at 1000
     .venv/bin/python bench/reproduce_compare.py seed=runs/case-b noseed=runs/case-b-noseed --at 500 --plot fig14.png
+    .venv/bin/python bench/reproduce_compare.py sac=runs/case-b@sac td3=runs/case-b-td3@td3 --at 200
 """
 
 from __future__ import annotations
@@ -103,12 +109,18 @@ def main() -> None:
     ap.add_argument("--algos", nargs="+", default=["sac", "td3"])
     ap.add_argument("--plot", default=None, help="a PNG of the evaluation curves (one panel per algorithm)")
     args = ap.parse_args()
-    folders = {}
+    folders: dict[str, Path] = {}
+    picked: dict[str, str] = {}
     for item in args.runs:
         name, sep, path = item.partition("=")
-        if not sep or not Path(path).is_dir():
-            raise SystemExit(f"expected NAME=PATH of a folder, got {item!r}")
+        path, at, algo = path.partition("@")
+        if not sep or not Path(path).is_dir() or (at and not algo):
+            raise SystemExit(f"expected NAME=PATH or NAME=PATH@ALGO of a folder, got {item!r}")
         folders[name] = Path(path)
+        if algo:
+            picked[name] = algo
+    if picked and len(picked) != len(folders):
+        raise SystemExit(f"expected every entry with @ALGO or none, got it on {sorted(picked)} of {list(folders)}")
     found = {name: case_of_plan(folder) for name, folder in folders.items()}
     case = next(iter(found.values()))
     if any(c is not case for c in found.values()):
@@ -120,38 +132,56 @@ def main() -> None:
     print(f"| setting | algo | shared seeds | per seed ({word} / collisions / return) | median [CI] | IQM [CI] | "
           "random | constant |")
     print("|---|---|---|---|---|---|---|---|")
-    for algo in args.algos:
-        per = {name: scores_at(folder, algo, args.at, case) for name, folder in folders.items()}
-        shared = sorted(set.intersection(*(set(p) for p in per.values())))
+    groups = groups_of(folders, picked, args.algos)
+    for label, members in groups.items():
+        per = {name: scores_at(folders[name], algo, args.at, case) for name, algo in members.items()}
+        shared = sorted(set.intersection(*(set(p) for p in per.values()))) if per else []
         if not shared:
+            print(f"| ({label}: no seed at play {args.at} in every folder) | | | | | | | |")
             continue
-        for name, folder in folders.items():
+        for name, algo in members.items():
             s = np.array([per[name][k][0] for k in shared])
             med, iqm = interval(s, "median"), interval(s, "iqm")
             seeds = ", ".join(f"s{k}: {per[name][k][0]:.2f} / {per[name][k][1]:.1f} / {per[name][k][2]:.2f}"
                               for k in shared)
+            folder = folders[name]
             print(f"| {name} | {algo.upper()} | {len(shared)} | {seeds} | {med[0]:.2f} [{med[1]:.2f}, {med[2]:.2f}] | "
                   f"{iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] | {baseline(folder, 'random', case)} | "
                   f"{baseline(folder, 'constant', case)} |")
-        if len(folders) == 2:
-            print(paired(per, list(folders), shared, algo))
+        if len(members) == 2:
+            print(paired(per, list(members), shared, label))
     if args.plot:
-        print(f"\nwritten: {plot(folders, args.algos, case, Path(args.plot))}")
+        print(f"\nwritten: {plot(folders, groups, case, Path(args.plot))}")
     print(f"\ncommand: .venv/bin/python bench/reproduce_compare.py {' '.join(args.runs)} --at {args.at}"
-          + (f" --algos {' '.join(args.algos)}" if args.algos != ["sac", "td3"] else "")
+          + (f" --algos {' '.join(args.algos)}" if args.algos != ["sac", "td3"] and not picked else "")
           + (f" --plot {args.plot}" if args.plot else ""))
 
 
-def plot(folders: dict[str, Path], algos: list[str], case: Case, path: Path) -> Path:
+def groups_of(folders: dict[str, Path], picked: dict[str, str], algos: list[str]) -> dict[str, dict[str, str]]:
+    """``label -> {name: algo}``: one group per algorithm of the folders that hold its runs, or, with ``@ALGO``
+    entries (``picked``), one group of every entry with its own algorithm."""
+    if picked:
+        return {"settings": dict(picked)}
+    groups = {algo: {name: algo for name, folder in folders.items() if run_seeds(folder, algo)} for algo in algos}
+    out = {algo: members for algo, members in groups.items() if members}
+    if not out:
+        raise SystemExit(f"expected runs of {algos} (<algo>_s<seed> folders) in {[str(f) for f in folders.values()]}, "
+                         "got none")
+    return out
+
+
+def plot(folders: dict[str, Path], groups: dict[str, dict[str, str]], case: Case, path: Path) -> Path:
+    """One panel per group (:func:`groups_of`), one line per member; the colour of a folder is the same in all."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(algos), figsize=(5 * len(algos), 3.8), sharey=True, squeeze=False)
-    for ax, algo in zip(axes[0], algos, strict=True):
-        for k, (name, folder) in enumerate(folders.items()):
-            colour = f"C{k}"
+    fig, axes = plt.subplots(1, len(groups), figsize=(5 * len(groups), 3.8), sharey=True, squeeze=False)
+    colours = {name: f"C{k}" for k, name in enumerate(folders)}
+    for ax, (label, members) in zip(axes[0], groups.items(), strict=True):
+        for name, algo in members.items():
+            folder, colour = folders[name], colours[name]
             curves = {seed: score_curve(read_evals(run / "evals.csv"), case)
                       for seed, run in run_seeds(folder, algo).items()}
             seeds = sum(1 for c in curves.values() if c)
@@ -160,11 +190,11 @@ def plot(folders: dict[str, Path], algos: list[str], case: Case, path: Path) -> 
             if rnd:
                 ax.axhline(float(np.mean([e[case.score] for e in rnd])), color=colour, ls="--", lw=1,
                            label=f"{name}: random policy")
-        ax.set_title(algo.upper())
+        ax.set_title(label.upper() if label != "settings" else "")
+        ax.legend(loc="upper left", fontsize=8)
         ax.set_xlabel("training plays (after the random plays)")
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel(f"{case.score_title}, eval")
-    axes[0][0].legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
