@@ -1,0 +1,7 @@
+#!/bin/bash
+# case B WITHOUT permission to seed, TD3: /work/case-b5/run_noseed.sh's plan (structure action, print-gated reward,
+# 200 training plays, 10 held-out episodes every 50 plays) with --algos td3, from the same 500 random plays (data/,
+# random/ and constant/ copied from /work/case-b5/noseed). The tree of /work/case-b8 (9cc9ae2).
+cd /work/case-b10
+export PYTHONPATH=/work/case-b8/tree XLA_FLAGS="--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1" OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1
+/work/main/.venv/bin/python -m agent.cli --log-level INFO reproduce case-b --seeds 5 --algos td3 --backend sbx --action structure --plays 200 --precollect 500 --eval-every 50 --eval-episodes 10 --random-episodes 20 --jobs 1 --no-progress --out /work/case-b10/td3 --reward '{"proximity_when": "printable"}' --config '{"seed_on_table": false}' "$@"
