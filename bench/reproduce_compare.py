@@ -135,7 +135,7 @@ def main() -> None:
     groups = groups_of(folders, picked, args.algos)
     for label, members in groups.items():
         per = {name: scores_at(folders[name], algo, args.at, case) for name, algo in members.items()}
-        shared = sorted(set.intersection(*(set(p) for p in per.values()))) if per else []
+        shared = sorted(set.intersection(*(set(p) for p in per.values())))
         if not shared:
             print(f"| ({label}: no seed at play {args.at} in every folder) | | | | | | | |")
             continue
