@@ -312,6 +312,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     config = json.loads(args.config)
     if not isinstance(config, dict):
         raise SystemExit(f"expected --config to be a JSON object, got {args.config!r}")
+    if args.select_episodes < 0 or (args.lr is not None and not args.lr > 0):
+        raise SystemExit(f"expected --select-episodes >= 0 and --lr > 0, got {args.select_episodes} and {args.lr}")
     cfg = ReproduceConfig(
         out=args.out or f"runs/reproduce-{args.case}", seeds=args.seeds, first_seed=args.first_seed,
         algos=list(args.algos), backend=args.backend, plays=args.plays,
@@ -323,6 +325,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         buffer_per_seed=args.buffer_per_seed,
         sac_ent_coef=args.ent_coef,
+        select_episodes=args.select_episodes,
+        learning_rate=args.lr,
     )
     report = write_report(cfg) if args.report_only else reproduce(cfg, progress=not args.no_progress)
     print(Path(cfg.out) / "report.md")
@@ -457,6 +461,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--jobs", type=int, default=2, help="runs at a time, each in its own process")
     r.add_argument("--ent-coef", default="auto", help="SAC's entropy coefficient: auto (the paper's), auto_0.1 or a "
                    "fixed number")
+    r.add_argument("--select-episodes", type=int, default=0,
+                   help="checkpoint selection: at every evaluation also this many episodes on validation seeds; each "
+                   "evaluated model is kept (snapshots/), best.json names the best, and the report adds its held-out "
+                   "score (0: none)")
+    r.add_argument("--lr", type=float, default=None, help="Adam learning rate of every network (default: the case's, "
+                   "3e-4)")
     r.add_argument("--buffer-per-seed", action="store_true",
                    help="pre-collect the random plays once per seed (default: one set for every run, as the paper)")
     r.add_argument("--out", default=None, help="the plan's folder (default: runs/reproduce-<case>)")

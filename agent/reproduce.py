@@ -8,6 +8,9 @@ The plan, all under one output folder (default ``runs/reproduce-case-a``, ``runs
     <algo>_s<k>/               a training run (agent.train's layout) from that set, seed k, 3000 plays;
       evals.csv                every 250 plays (and at 0 and the end): 20 deterministic episodes on
                                held-out seeds (EVAL_SEED + 0..19, never used in training), one row per episode
+      select.csv, snapshots/,  with ``select_episodes``: at every evaluation also that many episodes on validation
+      best.json                seeds (SELECT_SEED + 0.., neither training's nor the held-out ones), the evaluated
+                               model kept as snapshots/play_<N>.zip, and best.json naming the one best on them
     random/evals.csv           the random policy on the same held-out seeds (the baseline)
     constant/evals.csv         the constant middle action on the same seeds (a second baseline: with the pose
                                action a constant drop point stacks by itself)
@@ -22,7 +25,10 @@ checkpoint, an evaluation already in ``evals.csv`` is not run again; so the same
 stop. The score of one seed is the mean over its evaluation episodes of the case's measure (``Case.score``):
 case A the final stack (blocks in the tallest connected stack on the play field, the scene's stack measure),
 case B the segments printed (the structure's segment count at the end of the play, the initial blocks not
-counted). ``report.json`` keeps the mean of every evaluation column per seed beside the score.
+counted). ``report.json`` keeps the mean of every evaluation column per seed beside the score. With
+``select_episodes`` the report adds a second row per algorithm: the held-out score of each run's model that did best
+on the validation seeds (checkpoint selection, as SB3's EvalCallback keeps a best model, but chosen on other seeds
+than it is scored on, so that the choice does not flatter the score).
 """
 
 from __future__ import annotations
@@ -51,6 +57,8 @@ logger = logging.getLogger(__name__)
 
 #: the first held-out evaluation seed; training and pre-collection use seeds below 10_000
 EVAL_SEED = 100_000
+#: the first validation seed of checkpoint selection (``select_episodes``): neither training's nor evaluation's
+SELECT_SEED = 200_000
 #: the columns of every evals.csv before the case's own (Case.eval_columns)
 EVAL_KEYS = ("play", "episode", "seed")
 
@@ -74,6 +82,10 @@ class ReproduceConfig:
     buffer_per_seed: bool = False
     #: SAC's entropy coefficient (TrainConfig.sac_ent_coef); "auto" is the paper's (SB3's default)
     sac_ent_coef: str = "auto"
+    #: episodes on the validation seeds at every evaluation, for checkpoint selection (0: none)
+    select_episodes: int = 0
+    #: Adam's learning rate of every network (None: the case's, 3e-4)
+    learning_rate: float | None = None
 
     @property
     def seed_list(self) -> list[int]:
@@ -106,23 +118,64 @@ def read_evals(path: Path) -> dict[int, list[dict[str, float]]]:
     return out
 
 
-def evaluate_at(model: Any, play: int, path: Path, cfg: ReproduceConfig) -> None:
-    """Evaluate ``model`` (None: random actions) on the held-out seeds and append the rows for ``play``."""
+def evaluate_at(model: Any, play: int, path: Path, cfg: ReproduceConfig, episodes: int | None = None,
+                seed: int = EVAL_SEED) -> None:
+    """Evaluate ``model`` (None: random actions) on ``episodes`` seeds from ``seed`` (default: the held-out seeds,
+    ``eval_episodes`` or ``random_episodes``) and append the rows for ``play``."""
     from agent.evaluate import evaluate
 
     if play in read_evals(path):
         return
-    episodes = cfg.eval_episodes if model is not None else cfg.random_episodes
-    result = evaluate(model, cfg.env_id, _env_kwargs(cfg, "eval"), episodes=episodes, seed=EVAL_SEED)
+    if episodes is None:
+        episodes = cfg.eval_episodes if model is not None else cfg.random_episodes
+    result = evaluate(model, cfg.env_id, _env_kwargs(cfg, "eval"), episodes=episodes, seed=seed)
     _append_rows(path, [{"play": play, **r} for r in result["episodes"]], cfg.case)
+
+
+def snapshot_path(rd: Path, play: int) -> Path:
+    """Where checkpoint selection keeps the model evaluated at ``play`` (``deepbuilder eval`` loads it)."""
+    return rd / "snapshots" / f"play_{play}.zip"
+
+
+def selected_play(curve: dict[int, float]) -> int | None:
+    """The play whose score in ``curve`` (``play -> score``) is highest, the earliest of a tie; None when empty."""
+    return max(sorted(curve), key=lambda p: curve[p]) if curve else None
+
+
+def evaluate_point(model: Any, play: int, rd: Path, cfg: ReproduceConfig) -> None:
+    """One evaluation of a run at ``play``: the held-out episodes into ``evals.csv``; with ``select_episodes`` also
+    the model kept as a snapshot, its validation episodes into ``select.csv`` and ``best.json`` updated."""
+    evaluate_at(model, play, rd / "evals.csv", cfg)
+    if cfg.select_episodes <= 0:
+        return
+    select = rd / "select.csv"
+    snap = snapshot_path(rd, play)
+    if play not in read_evals(select) or not snap.exists():
+        snap.parent.mkdir(parents=True, exist_ok=True)
+        model.save(snap)
+    evaluate_at(model, play, select, cfg, episodes=cfg.select_episodes, seed=SELECT_SEED)
+    write_best(rd, cfg)
+
+
+def write_best(rd: Path, cfg: ReproduceConfig) -> None:
+    """``best.json``: the snapshot whose validation score (``select.csv``) is highest; none while there is none."""
+    curve = score_curve(read_evals(rd / "select.csv"), cfg.case)
+    best = selected_play(curve)
+    path = rd / "best.json"
+    if best is None:
+        path.unlink(missing_ok=True)
+        return
+    path.write_text(json.dumps({
+        "play": best, "validation_score": curve[best], "model": str(snapshot_path(rd, best).relative_to(rd)),
+        "validation_seeds": [SELECT_SEED, SELECT_SEED + cfg.select_episodes - 1], "score": cfg.case.score}, indent=2))
 
 
 class EvalEvery(BaseCallback):
     """Evaluates the learner every ``every`` plays (counted like the play logger: finished plays only)."""
 
-    def __init__(self, cfg: ReproduceConfig, path: Path, start_play: int) -> None:
+    def __init__(self, cfg: ReproduceConfig, rd: Path, start_play: int) -> None:
         super().__init__()
-        self.cfg, self.path, self.plays = cfg, path, start_play
+        self.cfg, self.rd, self.plays = cfg, rd, start_play
 
     def _on_step(self) -> bool:
         for info in self.locals.get("infos", ()):
@@ -130,7 +183,7 @@ class EvalEvery(BaseCallback):
                 continue
             self.plays += 1
             if self.plays % self.cfg.eval_every == 0 and self.plays < self.cfg.plays:
-                evaluate_at(self.model, self.plays, self.path, self.cfg)
+                evaluate_point(self.model, self.plays, self.rd, self.cfg)
         return True
 
 
@@ -194,32 +247,35 @@ def train_one(cfg: ReproduceConfig, algo: str, seed: int) -> str:
     resume = state.exists()
     start = int(json.loads(state.read_text())["plays"]) if resume else 0
     # evaluations after the checkpoint belong to plays that are trained again (a run stopped between the two)
-    if dropped := keep_rows(evals, lambda r: int(r["play"]) <= start):
-        logger.info("%s: %d evaluation rows after play %d dropped (those plays are trained again)", evals, dropped,
-                    start)
-        done = read_evals(evals)
+    for path in (evals, rd / "select.csv"):
+        if dropped := keep_rows(path, lambda r: int(r["play"]) <= start):
+            logger.info("%s: %d evaluation rows after play %d dropped (those plays are trained again)", path, dropped,
+                        start)
+    done = read_evals(evals)
+    if cfg.select_episodes > 0:
+        write_best(rd, cfg)
     tc = TrainConfig(algo=algo, backend=cfg.backend, run_dir=str(rd), env_id=cfg.env_id,  # type: ignore[arg-type]
                      env_kwargs=_env_kwargs(cfg, f"{algo}-s{seed}"), plays=cfg.plays, seed=seed,
                      session=f"{algo}-s{seed}", buffer=str(buffer_path(cfg, seed)), progress_bar=False,
-                     sac_ent_coef=cfg.sac_ent_coef)
+                     sac_ent_coef=cfg.sac_ent_coef, learning_rate=cfg.learning_rate)
     if start < cfg.plays:
-        if start == 0 and 0 not in done:
+        if start == 0 and (0 not in done or (cfg.select_episodes > 0 and 0 not in read_evals(rd / "select.csv"))):
             # the learner before any update: what the pre-collected plays alone give (the curve's first point)
-            _evaluate_untrained(tc, evals, cfg)
-        train(tc, resume=resume, callbacks=[EvalEvery(cfg, evals, start)])
+            _evaluate_untrained(tc, rd, cfg)
+        train(tc, resume=resume, callbacks=[EvalEvery(cfg, rd, start)])
     from agent.evaluate import load_policy
 
-    evaluate_at(load_policy(rd), cfg.plays, evals, cfg)
+    evaluate_point(load_policy(rd), cfg.plays, rd, cfg)
     return f"{algo} s{seed}: {cfg.plays} plays in {time.perf_counter() - t0:.0f} s"
 
 
-def _evaluate_untrained(tc: Any, evals: Path, cfg: ReproduceConfig) -> None:
+def _evaluate_untrained(tc: Any, rd: Path, cfg: ReproduceConfig) -> None:
     from agent.train import build_model
     from agent.vec import make_vec_env
 
     venv = make_vec_env(tc.env_id, 1, tc.env_kwargs, session=f"{tc.session}-init", seed=tc.seed)
     try:
-        evaluate_at(build_model(tc, venv), 0, evals, cfg)
+        evaluate_point(build_model(tc, venv), 0, rd, cfg)
     finally:
         venv.close()
 
@@ -415,18 +471,45 @@ def write_report(cfg: ReproduceConfig) -> dict[str, Any]:
             train_coll.append(_train_collisions(run_dir(cfg, algo, seed) / "plays.csv"))
         entry: dict[str, Any] = {"seeds_done": sorted(per_seed), "per_seed": per_seed, "curves": curves}
         if per_seed:
-            scores = np.array([v["score"] for v in per_seed.values()])
-            entry["median"] = interval(scores, "median")
-            entry["iqm"] = interval(scores, "iqm")
-            entry["score_counts"] = _counts(finals)
-            entry["collisions_per_play"] = float(np.mean([v["collisions_per_play"] for v in per_seed.values()]))
-            entry["return_per_play"] = float(np.mean([v["return"] for v in per_seed.values()]))
+            entry.update(_aggregate(per_seed, finals))
             entry["train_collisions_last_250"] = float(np.nanmean(train_coll)) if train_coll else math.nan
+        if cfg.select_episodes > 0:
+            entry["selected"] = _selected(cfg, algo, sorted(per_seed))
         report["algos"][algo] = entry
     (out / "report.json").write_text(json.dumps(report, indent=2, default=float))
     (out / "report.md").write_text(report_markdown(report))
     plot_curves(report, out / "curves.png")
     return report
+
+
+def _aggregate(per_seed: dict[int, dict[str, float]], episodes: list[float]) -> dict[str, Any]:
+    """Median and IQM with intervals over the seeds' ``score``, the episodes' score counts, mean collisions and
+    return."""
+    scores = np.array([v["score"] for v in per_seed.values()])
+    return {"median": interval(scores, "median"), "iqm": interval(scores, "iqm"), "score_counts": _counts(episodes),
+            "collisions_per_play": float(np.mean([v["collisions_per_play"] for v in per_seed.values()])),
+            "return_per_play": float(np.mean([v["return"] for v in per_seed.values()]))}
+
+
+def _selected(cfg: ReproduceConfig, algo: str, seeds: list[int]) -> dict[str, Any]:
+    """Checkpoint selection over the finished runs ``seeds``: per seed the play whose model scored best on the
+    validation seeds, and that model's held-out evaluation (the same columns as the final one's)."""
+    case = cfg.case
+    per_seed: dict[int, dict[str, float]] = {}
+    episodes: list[float] = []
+    for seed in seeds:
+        rd = run_dir(cfg, algo, seed)
+        evals = read_evals(rd / "evals.csv")
+        validation = {p: v for p, v in score_curve(read_evals(rd / "select.csv"), case).items() if p in evals}
+        play = selected_play(validation)
+        if play is None:
+            continue
+        per_seed[seed] = {**_summarise(evals[play], case), "play": play, "validation_score": validation[play]}
+        episodes += [e[case.score] for e in evals[play]]
+    entry: dict[str, Any] = {"seeds_done": sorted(per_seed), "per_seed": per_seed}
+    if per_seed:
+        entry.update(_aggregate(per_seed, episodes))
+    return entry
 
 
 def _counts(values: Sequence[float]) -> dict[str, int]:
@@ -469,19 +552,10 @@ def report_markdown(report: dict[str, Any]) -> str:
         + f"collisions per play (eval) | return per play (eval) | {name} (0/1/2/...) |",
         "|---|---|---|---|---|" + "---|" * len(case.report_columns) + "---|---|---|",
     ]
-    blank = "| " * len(case.report_columns)
     for algo, e in report["algos"].items():
-        if "median" not in e:
-            lines.append(f"| {algo.upper()} | 0 of {cfg['seeds']} done | | | | {blank}| | |")
-            continue
-        med, iqm = e["median"], e["iqm"]
-        scores = ", ".join(f"{v['score']:.2f}" for v in e["per_seed"].values())
-        counts = "/".join(str(c) for c in e["score_counts"].values())
-        extra = "".join(f"{np.mean([v[col] for v in e['per_seed'].values()]) * scale:.1f} | "
-                        for col, _, scale in case.report_columns)
-        lines.append(f"| {algo.upper()} | {len(e['per_seed'])} | {med[0]:.2f} [{med[1]:.2f}, {med[2]:.2f}] | "
-                     f"{iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] | {scores} | {extra}{e['collisions_per_play']:.2f} | "
-                     f"{e['return_per_play']:.2f} | {counts} |")
+        lines.append(_entry_row(algo.upper(), e, cfg, case))
+        if "selected" in e:
+            lines.append(_entry_row(f"{algo.upper()}, best on validation seeds", e["selected"], cfg, case))
     for baseline_name, label in (("random", "random"), ("constant", "constant middle action")):
         r = report.get(baseline_name)
         if r:
@@ -489,12 +563,32 @@ def report_markdown(report: dict[str, Any]) -> str:
             extra = "".join(f"{r[col] * scale:.1f} | " for col, _, scale in case.report_columns)
             lines.append(f"| {label} | {r['episodes']} episodes | {r['score']:.2f} (mean) | | | {extra}"
                          f"{r['collisions_per_play']:.2f} | {r['return']:.2f} | {counts} |")
+    if cfg.get("select_episodes"):
+        lines += ["", f"Best on validation seeds: each run's evaluated model with the highest mean {name} over "
+                  f"{cfg['select_episodes']} episodes on validation seeds (from {SELECT_SEED}; neither training's nor "
+                  "the held-out ones), scored on the held-out seeds as the rows above; the play it was taken at in "
+                  "brackets."]
     lines += ["", f"Evaluation {name} (mean over episodes) per seed against plays:", ""]
     for algo, e in report["algos"].items():
         for seed, curve in e["curves"].items():
             pts = ", ".join(f"{p}: {v:.2f}" for p, v in curve.items())
             lines.append(f"- {algo.upper()} seed {seed}: {pts}")
     return "\n".join(lines) + "\n"
+
+
+def _entry_row(label: str, e: dict[str, Any], cfg: dict[str, Any], case: Case) -> str:
+    """One row of the report's table: an algorithm's final evaluation or its selected models."""
+    if "median" not in e:
+        return f"| {label} | 0 of {cfg['seeds']} done | | | | {'| ' * len(case.report_columns)}| | |"
+    med, iqm = e["median"], e["iqm"]
+    scores = ", ".join(f"{v['score']:.2f}" + (f" (play {int(v['play'])})" if "play" in v else "")
+                       for v in e["per_seed"].values())
+    counts = "/".join(str(c) for c in e["score_counts"].values())
+    extra = "".join(f"{np.mean([v[col] for v in e['per_seed'].values()]) * scale:.1f} | "
+                    for col, _, scale in case.report_columns)
+    return (f"| {label} | {len(e['per_seed'])} | {med[0]:.2f} [{med[1]:.2f}, {med[2]:.2f}] | "
+            f"{iqm[0]:.2f} [{iqm[1]:.2f}, {iqm[2]:.2f}] | {scores} | {extra}{e['collisions_per_play']:.2f} | "
+            f"{e['return_per_play']:.2f} | {counts} |")
 
 
 def case_of_report(report: dict[str, Any]) -> Case:

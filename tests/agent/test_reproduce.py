@@ -256,3 +256,50 @@ def test_the_runs_end_with_a_killed_reproduce() -> None:
     finally:
         if parent.poll() is None:
             os.kill(parent.pid, signal.SIGKILL)
+
+
+def test_checkpoint_selection_scores_the_model_best_on_validation_seeds(tmp_path: Path) -> None:
+    """With select_episodes every evaluated model is kept and scored on validation seeds apart from the held-out
+    ones; best.json names the best (the earliest of a tie) and the report scores that model on the held-out seeds."""
+    from agent.evaluate import load_policy
+    from agent.reproduce import SELECT_SEED, write_report
+
+    cfg = ReproduceConfig(out=str(tmp_path), seeds=1, algos=["sac"], plays=2, precollect_plays=1, eval_every=1,
+                          eval_episodes=1, random_episodes=1, jobs=1, select_episodes=2)
+    reproduce(cfg, progress=False)
+    rd = run_dir(cfg, "sac", 0)
+    select = read_evals(rd / "select.csv")
+    assert sorted(select) == [0, 1, 2]
+    assert all([e["seed"] for e in rows] == [SELECT_SEED, SELECT_SEED + 1] for rows in select.values())
+    assert sorted(p.name for p in (rd / "snapshots").iterdir()) == ["play_0.zip", "play_1.zip", "play_2.zip"]
+    obs = np.zeros(load_policy(rd).observation_space.shape, dtype=np.float32)
+    final, kept = load_policy(rd).predict(obs)[0], load_policy(rd / "snapshots" / "play_2.zip").predict(obs)[0]
+    assert np.allclose(final, kept)  # the snapshot at the last play is the final model
+
+    # make play 1 the best on validation (play 2 as good: the earlier wins) and play 2 the best held out
+    rows = _rows(rd / "select.csv")
+    with (rd / "select.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows({**r, "final_stack_blocks": "9" if r["play"] in ("1", "2") else "0"} for r in rows)
+    evals = _rows(rd / "evals.csv")
+    with (rd / "evals.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(evals[0]))
+        w.writeheader()
+        w.writerows({**r, "final_stack_blocks": {"0": "3", "1": "5", "2": "7"}[r["play"]]} for r in evals)
+    report = write_report(cfg)
+    chosen = report["algos"]["sac"]["selected"]["per_seed"][0]
+    assert (chosen["play"], chosen["score"], chosen["validation_score"]) == (1, 5.0, 9.0)
+    assert report["algos"]["sac"]["median"][0] == 7.0  # the final model's row is unchanged
+    md = (tmp_path / "report.md").read_text()
+    assert "| SAC, best on validation seeds | 1 | 5.00 [5.00, 5.00] |" in md and "5.00 (play 1)" in md
+
+    # a resumed run drops the validation rows of plays it trains again, and best.json follows
+    (rd / "evals.csv").write_text("".join(
+        line for line in (rd / "evals.csv").read_text().splitlines(keepends=True) if not line.startswith("2,")))
+    state = json.loads((rd / "checkpoint" / "state.json").read_text())
+    (rd / "checkpoint" / "state.json").write_text(json.dumps({**state, "plays": 1}))
+    reproduce(cfg, progress=False)
+    assert sorted(read_evals(rd / "select.csv")) == [0, 1, 2]
+    best = json.loads((rd / "best.json").read_text())
+    assert best["play"] == 1 and best["model"] == "snapshots/play_1.zip" and best["validation_score"] == 9.0
