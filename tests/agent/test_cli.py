@@ -52,6 +52,15 @@ def test_no_manager_says_what_to_do() -> None:
     assert "make up" in str(err.value) and "--local" in str(err.value) and url in str(err.value)
 
 
+@pytest.mark.parametrize(("option", "shown"), [("--select-episodes=-1", "-1"), ("--lr=0", "0.0"),
+                                              ("--lr=-3e-4", "-0.0003")])
+def test_reproduce_refuses_a_negative_selection_or_rate(tmp_path: Path, option: str, shown: str) -> None:
+    with pytest.raises(SystemExit) as err:
+        main(["reproduce", "case-a", "--out", str(tmp_path / "p"), option])
+    assert "expected --select-episodes >= 0 and --lr > 0" in str(err.value) and shown in str(err.value)
+    assert not (tmp_path / "p").exists()  # refused before anything ran
+
+
 def test_plot_names_the_missing_run(tmp_path: Path) -> None:
     missing = tmp_path / "nope"
     with pytest.raises(SystemExit) as err:
