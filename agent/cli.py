@@ -462,8 +462,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--ent-coef", default="auto", help="SAC's entropy coefficient: auto (the paper's), auto_0.1 or a "
                    "fixed number")
     r.add_argument("--select-episodes", type=int, default=0,
-                   help="checkpoint selection: at every evaluation also this many episodes on validation seeds; each "
-                   "evaluated model is kept (snapshots/), best.json names the best, and the report adds its held-out "
+                   help="checkpoint selection: at every evaluation also this many episodes on validation seeds; "
+                   "best.json names the model best on them (kept in snapshots/), and the report adds its held-out "
                    "score (0: none)")
     r.add_argument("--lr", type=float, default=None, help="Adam learning rate of every network (default: the case's, "
                    "3e-4)")

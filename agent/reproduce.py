@@ -9,8 +9,9 @@ The plan, all under one output folder (default ``runs/reproduce-case-a``, ``runs
       evals.csv                every 250 plays (and at 0 and the end): 20 deterministic episodes on
                                held-out seeds (EVAL_SEED + 0..19, never used in training), one row per episode
       select.csv, snapshots/,  with ``select_episodes``: at every evaluation also that many episodes on validation
-      best.json                seeds (SELECT_SEED + 0.., neither training's nor the held-out ones), the evaluated
-                               model kept as snapshots/play_<N>.zip, and best.json naming the one best on them
+      best.json                seeds (SELECT_SEED + 0.., neither training's nor the held-out ones); best.json names
+                               the play best on them and its model, snapshots/play_<N>.zip (the best and the best
+                               up to the run's checkpoint are kept, the other evaluated models removed)
     random/evals.csv           the random policy on the same held-out seeds (the baseline)
     constant/evals.csv         the constant middle action on the same seeds (a second baseline: with the pose
                                action a constant drop point stacks by itself)
@@ -149,8 +150,8 @@ def evaluate_point(model: Any, play: int, rd: Path, cfg: ReproduceConfig) -> Non
     if cfg.select_episodes <= 0:
         return
     select = rd / "select.csv"
-    snap = snapshot_path(rd, play)
-    if play not in read_evals(select) or not snap.exists():
+    if play not in read_evals(select):
+        snap = snapshot_path(rd, play)
         snap.parent.mkdir(parents=True, exist_ok=True)
         model.save(snap)
     evaluate_at(model, play, select, cfg, episodes=cfg.select_episodes, seed=SELECT_SEED)
@@ -158,16 +159,32 @@ def evaluate_point(model: Any, play: int, rd: Path, cfg: ReproduceConfig) -> Non
 
 
 def write_best(rd: Path, cfg: ReproduceConfig) -> None:
-    """``best.json``: the snapshot whose validation score (``select.csv``) is highest; none while there is none."""
+    """``best.json``: the play whose validation score (``select.csv``) is highest and its snapshot (None where it was
+    not kept); no file while there is no score. Then the snapshots no longer needed are removed."""
     curve = score_curve(read_evals(rd / "select.csv"), cfg.case)
     best = selected_play(curve)
     path = rd / "best.json"
     if best is None:
         path.unlink(missing_ok=True)
         return
+    snap = snapshot_path(rd, best)
     path.write_text(json.dumps({
-        "play": best, "validation_score": curve[best], "model": str(snapshot_path(rd, best).relative_to(rd)),
+        "play": best, "validation_score": curve[best], "model": str(snap.relative_to(rd)) if snap.exists() else None,
         "validation_seeds": [SELECT_SEED, SELECT_SEED + cfg.select_episodes - 1], "score": cfg.case.score}, indent=2))
+    prune_snapshots(rd, curve)
+
+
+def prune_snapshots(rd: Path, curve: dict[int, float]) -> list[int]:
+    """Remove the snapshots but the best of ``curve`` (``play -> validation score``) and the best up to the run's
+    checkpoint (what best.json falls back to when a resumed run trains the plays after its checkpoint again): a
+    case B model is about 30 MB. Returns the plays kept."""
+    state = rd / "checkpoint" / "state.json"
+    ckpt = int(json.loads(state.read_text())["plays"]) if state.exists() else 0
+    keep = {selected_play(curve), selected_play({p: v for p, v in curve.items() if p <= ckpt})}
+    for snap in (rd / "snapshots").glob("play_*.zip"):
+        if int(snap.stem.removeprefix("play_")) not in keep:
+            snap.unlink()
+    return sorted(p for p in keep if p is not None and snapshot_path(rd, p).exists())
 
 
 class EvalEvery(BaseCallback):

@@ -271,10 +271,17 @@ def test_checkpoint_selection_scores_the_model_best_on_validation_seeds(tmp_path
     select = read_evals(rd / "select.csv")
     assert sorted(select) == [0, 1, 2]
     assert all([e["seed"] for e in rows] == [SELECT_SEED, SELECT_SEED + 1] for rows in select.values())
-    assert sorted(p.name for p in (rd / "snapshots").iterdir()) == ["play_0.zip", "play_1.zip", "play_2.zip"]
-    obs = np.zeros(load_policy(rd).observation_space.shape, dtype=np.float32)
-    final, kept = load_policy(rd).predict(obs)[0], load_policy(rd / "snapshots" / "play_2.zip").predict(obs)[0]
-    assert np.allclose(final, kept)  # the snapshot at the last play is the final model
+    validation = {p: np.mean([e["final_stack_blocks"] for e in rows]) for p, rows in select.items()}
+    best = json.loads((rd / "best.json").read_text())
+    assert best["play"] == min(p for p, v in validation.items() if v == max(validation.values()))
+    # the run ended with its checkpoint: only the best model is kept, and it loads as the run's algorithm
+    assert [p.name for p in (rd / "snapshots").iterdir()] == [f"play_{best['play']}.zip"]
+    assert best["model"] == f"snapshots/play_{best['play']}.zip"
+    kept, final = load_policy(rd / best["model"]), load_policy(rd)
+    obs = np.zeros(final.observation_space.shape, dtype=np.float32)
+    assert kept.predict(obs)[0].shape == final.predict(obs)[0].shape
+    if best["play"] == 2:  # the snapshot of the last play is the final model
+        assert np.allclose(kept.predict(obs)[0], final.predict(obs)[0])
 
     # make play 1 the best on validation (play 2 as good: the earlier wins) and play 2 the best held out
     rows = _rows(rd / "select.csv")
@@ -302,4 +309,19 @@ def test_checkpoint_selection_scores_the_model_best_on_validation_seeds(tmp_path
     reproduce(cfg, progress=False)
     assert sorted(read_evals(rd / "select.csv")) == [0, 1, 2]
     best = json.loads((rd / "best.json").read_text())
-    assert best["play"] == 1 and best["model"] == "snapshots/play_1.zip" and best["validation_score"] == 9.0
+    assert best["play"] == 1 and best["validation_score"] == 9.0  # (its model was removed before the edit above)
+
+
+def test_the_snapshots_kept_are_the_best_and_the_best_up_to_the_checkpoint(tmp_path: Path) -> None:
+    from agent.reproduce import prune_snapshots, snapshot_path
+
+    for play in (0, 25, 50, 75, 100):
+        snapshot_path(tmp_path, play).parent.mkdir(exist_ok=True)
+        snapshot_path(tmp_path, play).write_bytes(b"model")
+    (tmp_path / "checkpoint").mkdir()
+    (tmp_path / "checkpoint" / "state.json").write_text(json.dumps({"plays": 50}))
+    curve = {0: 3.0, 25: 6.0, 50: 6.0, 75: 8.0, 100: 2.0}
+    assert prune_snapshots(tmp_path, curve) == [25, 75]  # 75 the best; 25 the best up to play 50, earliest of a tie
+    assert sorted(p.name for p in (tmp_path / "snapshots").iterdir()) == ["play_25.zip", "play_75.zip"]
+    (tmp_path / "checkpoint" / "state.json").write_text(json.dumps({"plays": 100}))
+    assert prune_snapshots(tmp_path, curve) == [75]
