@@ -6,7 +6,9 @@ held-out evaluation seeds (no observation noise), and prints the standard deviat
 over those observations (per action value: the mean and the largest) beside the mean action. A spread near zero
 (against the action box's [-1, 1]) says the policy ignores the state.
 
-    .venv/bin/python bench/policy_spread.py runs/case-b --algo sac [--episodes 10]
+    .venv/bin/python bench/policy_spread.py runs/case-b --algo sac [--episodes 10] [--best]
+
+``--best``: the model each run's ``best.json`` names (a plan with ``--select-episodes``) instead of the last checkpoint.
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ def main() -> None:
     ap.add_argument("folder", type=Path, help="a deepbuilder reproduce folder")
     ap.add_argument("--algo", default="sac")
     ap.add_argument("--episodes", type=int, default=10, help="held-out resets")
+    ap.add_argument("--best", action="store_true", help="the model best.json names, not the last checkpoint")
     args = ap.parse_args()
     plan = json.loads((args.folder / "reproduce.json").read_text())
     if plan.get("backend") == "sbx":
@@ -43,15 +46,18 @@ def main() -> None:
     obs = [env.reset(seed=EVAL_SEED + k)[0] for k in range(args.episodes)]
     env.close()
     print(f"command: .venv/bin/python bench/policy_spread.py {args.folder} --algo {args.algo} "
-          f"--episodes {args.episodes}")
+          f"--episodes {args.episodes}" + (" --best" if args.best else ""))
     for run in sorted(args.folder.glob(f"{args.algo}_s*")):
-        ckpt = run / "checkpoint" / "model.zip"
-        if not ckpt.exists():
+        ckpt, label = run / "checkpoint" / "model.zip", run.name
+        if args.best:
+            best = json.loads((run / "best.json").read_text()) if (run / "best.json").exists() else {}
+            ckpt, label = run / str(best.get("model")), f"{run.name} (play {best.get('play')})"
+        if not ckpt.is_file():
             continue
         model = algo.load(ckpt, device="cpu")
         acts = np.array([model.predict(o, deterministic=True)[0] for o in obs])
         spread, mean = acts.std(axis=0), [round(float(v), 2) for v in acts.mean(axis=0)]
-        print(f"{run.name}: spread of the deterministic action over {len(obs)} held-out states: mean "
+        print(f"{label}: spread of the deterministic action over {len(obs)} held-out states: mean "
               f"{spread.mean():.4f}, largest {spread.max():.4f}; mean action {mean}")
 
 
