@@ -3,8 +3,8 @@
 A policy that scores like the constant action may simply be one: its mean action the same whatever the state. For
 each run of a ``deepbuilder reproduce`` folder, this loads the last checkpoint, resets the plan's env on the
 held-out evaluation seeds (no observation noise), and prints the standard deviation of the deterministic action
-over those observations (per action value: the mean and the largest) beside the mean action. A spread near zero
-(against the action box's [-1, 1]) says the policy ignores the state.
+over those observations (over the action values: the mean, the largest and each) beside the mean action. A spread
+near zero (against the action box's [-1, 1]) says the policy ignores the state.
 
     .venv/bin/python bench/policy_spread.py runs/case-b --algo sac [--episodes 10] [--best]
 
@@ -58,7 +58,8 @@ def main() -> None:
         acts = np.array([model.predict(o, deterministic=True)[0] for o in obs])
         spread, mean = acts.std(axis=0), [round(float(v), 2) for v in acts.mean(axis=0)]
         print(f"{label}: spread of the deterministic action over {len(obs)} held-out states: mean "
-              f"{spread.mean():.4f}, largest {spread.max():.4f}; mean action {mean}")
+              f"{spread.mean():.4f}, largest {spread.max():.4f}, per value {[round(float(v), 2) for v in spread]}; "
+              f"mean action {mean}")
 
 
 if __name__ == "__main__":
