@@ -259,8 +259,8 @@ def test_the_runs_end_with_a_killed_reproduce() -> None:
 
 
 def test_checkpoint_selection_scores_the_model_best_on_validation_seeds(tmp_path: Path) -> None:
-    """With select_episodes every evaluated model is kept and scored on validation seeds apart from the held-out
-    ones; best.json names the best (the earliest of a tie) and the report scores that model on the held-out seeds."""
+    """With select_episodes every evaluated model is also scored on validation seeds apart from the held-out ones;
+    best.json names the best (the earliest of a tie), its model is kept, and the report scores it held out."""
     from agent.evaluate import load_policy
     from agent.reproduce import SELECT_SEED, write_report
 
