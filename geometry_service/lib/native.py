@@ -43,14 +43,30 @@ def load() -> ctypes.CDLL | None:
     if lib is None:
         logger.warning("no SDF kernel: the SDF uses its slower numpy path")
         return None
-    lib.sdf_band.argtypes = [_D, ctypes.c_long, _D, _D, _L, ctypes.c_double, _D, _L]
+    lib.sdf_band.argtypes = [_D, _D, ctypes.c_long, _D, _D, _L, ctypes.c_double, _D, _L]
     lib.sdf_band.restype = None
     lib.sdf_sweep.argtypes = [_D, _D, _D, _D, _L, ctypes.c_int, ctypes.c_int, ctypes.c_double, _D, _L]
     lib.sdf_sweep.restype = None
     lib.sdf_parity.argtypes = [_D, ctypes.c_long, _D, _D, _L, ctypes.c_double, ctypes.c_double, _I, _U8]
     lib.sdf_parity.restype = None
+    lib.sdf_column_tops.argtypes = [_D, ctypes.c_long, _D, _D, _L, ctypes.c_double, ctypes.c_double, _D]
+    lib.sdf_column_tops.restype = None
     _lib = lib
     return lib
+
+
+def triangle_records(tri: np.ndarray) -> np.ndarray:
+    """The kernel's per-triangle record of ``tri : (m, 3, 3)`` -> ``(m * 16,)`` float64: a, ab = b - a, ac = c - a,
+    the unit normal (zero for a degenerate triangle), ab.ab, ab.ac, ac.ac and normal.a (``TREC`` in the C)."""
+    tri = np.asarray(tri, dtype=np.float64)
+    a, ab, ac = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    cross = np.cross(ab, ac)
+    norm = np.linalg.norm(cross, axis=1, keepdims=True)
+    degenerate = norm[:, 0] <= 1e-300
+    n = np.where(degenerate[:, None], 0.0, cross / np.where(degenerate[:, None], 1.0, norm))
+    dots = np.column_stack([np.einsum("ij,ij->i", ab, ab), np.einsum("ij,ij->i", ab, ac),
+                            np.einsum("ij,ij->i", ac, ac), np.einsum("ij,ij->i", n, a)])
+    return np.ascontiguousarray(np.hstack([a, ab, ac, n, dots]), dtype=np.float64).reshape(-1)
 
 
 def signed_grid(tri: np.ndarray, origin: np.ndarray, spacing: np.ndarray, shape: tuple[int, int, int],
@@ -69,13 +85,14 @@ def signed_grid(tri: np.ndarray, origin: np.ndarray, spacing: np.ndarray, shape:
     o = np.ascontiguousarray(origin, dtype=np.float64)
     h = np.ascontiguousarray(spacing, dtype=np.float64)
     s = np.asarray(shape, dtype=np.int64)
-    lib.sdf_band(t, len(tri), o, h, s, float(band), d2, best)
+    rec = triangle_records(tri)
+    lib.sdf_band(t, rec, len(tri), o, h, s, float(band), d2, best)
     t1 = time.perf_counter()
     centre = tri.mean(axis=1)
     radius = np.linalg.norm(tri - centre[:, None, :], axis=2).max(axis=1)
     sph = np.ascontiguousarray(np.column_stack([centre, radius]), dtype=np.float64).reshape(-1)
     t2 = time.perf_counter()
-    lib.sdf_sweep(t, sph, o, h, s, int(rounds), int(diagonals), float(band), d2, best)
+    lib.sdf_sweep(rec, sph, o, h, s, int(rounds), int(diagonals), float(band), d2, best)
     t3 = time.perf_counter()
     counts = np.zeros(int(shape[0] * shape[1] * (shape[2] + 1)), dtype=np.int32)
     inside = np.zeros(n, dtype=np.uint8)
@@ -86,3 +103,18 @@ def signed_grid(tri: np.ndarray, origin: np.ndarray, spacing: np.ndarray, shape:
     if timings is not None:
         timings.update(band=t1 - t0, sweep=t3 - t2, parity=t4 - t3, total=time.perf_counter() - t0)
     return out
+
+
+def column_tops(tri: np.ndarray, origin: np.ndarray, spacing: np.ndarray, shape: tuple[int, int, int],
+                jitter: tuple[float, float]) -> np.ndarray | None:
+    """The highest crossing z of ``tri : (m, 3, 3)`` per vertical line through the grid's voxel columns
+    ``(shape[0], shape[1])``, -inf where a line crosses nothing; None without the kernel."""
+    lib = load()
+    if lib is None:
+        return None
+    tops = np.full(int(shape[0] * shape[1]), -np.inf)
+    t = np.ascontiguousarray(tri, dtype=np.float64).reshape(-1)
+    lib.sdf_column_tops(t, len(tri), np.ascontiguousarray(origin, dtype=np.float64),
+                        np.ascontiguousarray(spacing, dtype=np.float64), np.asarray(shape, dtype=np.int64),
+                        float(jitter[0]), float(jitter[1]), tops)
+    return tops.reshape(int(shape[0]), int(shape[1]))

@@ -26,6 +26,7 @@ import numpy as np
 from scipy import ndimage
 
 from geometry_service.errors import GeometryInputError
+from geometry_service.lib import native as _native
 from geometry_service.lib.native import signed_grid
 from geometry_service.lib.tolerances import (
     SDF_BAND_VOXELS,
@@ -198,8 +199,10 @@ def _far_message(band: float) -> str:
             "choose bounds around the state")
 
 
-def _grid_inside(tri: np.ndarray, grid: Grid) -> np.ndarray:
-    """Inside mask (shape) by parity along +z through every voxel column (half-open crossings)."""
+def _column_crossings(tri: np.ndarray, grid: Grid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the vertical lines through the grid's voxel columns (offset by ``_RAY_JITTER``, so that none meets an
+    edge or a vertex exactly) cross ``tri : (m, 3, 3)``: column indices ``i, j : (k,)`` and the crossings' z
+    ``(k,)``, one per line and triangle crossed."""
     h, origin, shape = grid.spacing, grid.bounds[0], grid.shape
     xy = tri[:, :, :2]
     lo = np.clip(np.ceil((xy.min(axis=1) - origin[:2]) / h[:2]), 0, np.asarray(shape[:2]) - 1).astype(np.int64)
@@ -221,11 +224,33 @@ def _grid_inside(tri: np.ndarray, grid: Grid) -> np.ndarray:
     l1 = ((y2 - y0) * (x - x2) + (x0 - x2) * (y - y2)) / det
     l2 = 1.0 - l0 - l1
     hit = ok & (l0 > 0) & (l1 > 0) & (l2 > 0)
-    zc = (l0 * z0 + l1 * z1 + l2 * z2)[hit]
+    return ii[hit], jj[hit], (l0 * z0 + l1 * z1 + l2 * z2)[hit]
+
+
+def _grid_inside(tri: np.ndarray, grid: Grid) -> np.ndarray:
+    """Inside mask (shape) by parity along +z through every voxel column (half-open crossings)."""
+    origin, h, shape = grid.bounds[0], grid.spacing, grid.shape
+    ii, jj, zc = _column_crossings(tri, grid)
     k0 = np.clip(np.floor((zc - origin[2]) / h[2]).astype(np.int64) + 1, 0, shape[2])
     crossings = np.zeros((shape[0], shape[1], shape[2] + 1), dtype=np.int32)
-    np.add.at(crossings, (ii[hit], jj[hit], k0), 1)
+    np.add.at(crossings, (ii, jj, k0), 1)
     return (np.cumsum(crossings, axis=2)[:, :, : shape[2]] % 2).astype(bool)
+
+
+def column_tops(vertices: np.ndarray, faces: np.ndarray, grid: Grid, native: bool = True) -> np.ndarray:
+    """The highest point of a closed mesh (``vertices : (n, 3)``, ``faces : (m, 3)``) over each voxel column of
+    ``grid``: ``(shape[0], shape[1])`` float, the z (m) where the vertical line through the column leaves the solid
+    for the last time, NaN where the line misses it. Exact (a ray cast per column), where reading the top off the
+    SDF finds it to a fraction of a voxel. The loop runs in C (``native``), else in numpy."""
+    if not len(faces):
+        return np.full(grid.shape[:2], np.nan)
+    tri = np.asarray(vertices, dtype=np.float64)[np.asarray(faces)]
+    tops = _native.column_tops(tri, grid.bounds[0], grid.spacing, grid.shape, _RAY_JITTER) if native else None
+    if tops is None:  # no C compiler: the same lines in numpy
+        tops = np.full(grid.shape[:2], -np.inf)
+        ii, jj, zc = _column_crossings(tri, grid)
+        np.maximum.at(tops, (ii, jj), zc)
+    return np.where(np.isinf(tops), np.nan, tops)
 
 
 def boxes_sdf_grid(sizes: np.ndarray, frames: np.ndarray, grid: Grid) -> np.ndarray:

@@ -100,10 +100,17 @@ class Encoder(ABC):
     name: str
     size: int
     grid_shape: tuple[int, int, int]
+    #: False where the encoder reads the state mesh itself (:meth:`encode_mesh`), so that the scene computes no SDF
+    needs_sdf: bool = True
 
     @abstractmethod
     def encode(self, sdf: np.ndarray) -> np.ndarray:
         """``sdf : grid_shape`` (float, metres) -> ``(size,)`` float32."""
+
+    def encode_mesh(self, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+        """The state mesh (``vertices : (n, 3)``, ``faces : (m, 3)``) -> ``(size,)`` float32, where ``needs_sdf``
+        is False."""
+        raise NotImplementedError(f"the {self.name!r} encoder reads an SDF, not a mesh")
 
     def decode(self, z: np.ndarray) -> np.ndarray:
         """``z : (size,)`` -> an approximation of the SDF, ``grid_shape`` float32 (where the encoder can)."""
@@ -339,11 +346,17 @@ class HeightsEncoder(Encoder):
     voxel columns in it, 0 (the table top) where nothing stands; tops above the grid read its top.
 
     Not one of the paper's encodings: a spatial one that a small policy can read where to print from (the top of a
-    tower is the largest value, where it stands its cell), as case A's height-field observation. The surface in a
-    column is where the SDF crosses zero below its highest negative voxel (linear between the two voxels: to a
-    fraction of a voxel). Needs the grid's z extent (``grid_bounds : (2, 3)``), and ``n`` must divide the grid's
-    x and y sizes. No decode: it keeps no more than the tops.
+    tower is the largest value, where it stands its cell), as case A's height-field observation. From an SDF
+    (:meth:`encode`) the surface in a column is where the SDF crosses zero below its highest negative voxel (linear
+    between the two voxels: to a fraction of a voxel); the printing scene gives it the mesh instead
+    (:meth:`encode_mesh`, ``needs_sdf`` False): the exact top of each voxel column by a ray cast
+    (:func:`geometry_service.lib.column_tops`, a millisecond where the 64^3 SDF takes 25-50 ms). The two agree
+    to a fraction of a voxel; where a column meets the structure only between two voxel layers (an edge, a sliver)
+    the mesh's reading sees it and the SDF's may not. Needs the grid's extent (``grid_bounds : (2, 3)``), and ``n``
+    must divide the grid's x and y sizes. No decode: it keeps no more than the tops.
     """
+
+    needs_sdf = False
 
     def __init__(self, n: int, grid_shape: Sequence[int] = DEFAULT_GRID_SHAPE,
                  grid_bounds: Sequence[Sequence[float]] | np.ndarray | None = None) -> None:
@@ -368,7 +381,7 @@ class HeightsEncoder(Encoder):
     def encode(self, sdf: np.ndarray) -> np.ndarray:
         """``sdf : grid_shape`` -> ``(n * n,)`` float32, the cells' top z, x-major."""
         x = self._check_sdf(sdf)
-        nx, ny, nz = self.grid_shape
+        nz = self.grid_shape[2]
         inside = x <= 0.0
         # the highest inside voxel of every column (-1 where none)
         top = np.where(inside.any(axis=2), nz - 1 - np.argmax(inside[:, :, ::-1], axis=2), -1)
@@ -380,8 +393,21 @@ class HeightsEncoder(Encoder):
         with np.errstate(divide="ignore", invalid="ignore"):
             frac = np.where((above > k) & (d1 > d0), -d0 / (d1 - d0), 0.0)
         z = np.where(top >= 0, self.z[k] + np.clip(frac, 0.0, 1.0) * dz, 0.0)
-        z = np.maximum(z, 0.0)
+        return self._cells(z)
+
+    def encode_mesh(self, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+        """The state mesh (``vertices : (n, 3)``, ``faces : (m, 3)``) -> ``(n * n,)`` float32: per voxel column of
+        the SDF grid the exact top (tops above the grid read its top), then the cells' largest, x-major."""
+        from geometry_service.lib import Grid, column_tops
+
+        tops = column_tops(vertices, faces, Grid(self.bounds, self.grid_shape))
+        return self._cells(np.where(np.isnan(tops), 0.0, np.minimum(tops, self.bounds[1, 2])))
+
+    def _cells(self, z: np.ndarray) -> np.ndarray:
+        """Column tops ``(nx, ny)`` -> the largest of each cell, never under the table top (0), ``(n * n,)``."""
+        nx, ny, _ = self.grid_shape
         c = self.n
+        z = np.maximum(z, 0.0)
         return z.reshape(c, nx // c, c, ny // c).max(axis=(1, 3)).reshape(-1).astype(np.float32)
 
 

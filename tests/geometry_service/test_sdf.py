@@ -12,7 +12,7 @@ from geometry_service.lib import native
 from geometry_service.lib.candidate import quat_to_matrix
 from geometry_service.lib.mesh import box, from_manifold
 from geometry_service.lib.scenarios import grow_state
-from geometry_service.lib.sdf import Grid, boxes_sdf_grid, exact_signed_distance, mesh_sdf_grid
+from geometry_service.lib.sdf import Grid, boxes_sdf_grid, column_tops, exact_signed_distance, mesh_sdf_grid
 
 TOL = 2e-3  # the issue's error bound for the SDF
 
@@ -44,6 +44,45 @@ def test_mesh_sdf_matches_analytic_box(tilted_box: tuple[np.ndarray, np.ndarray]
     assert np.array_equal(got < 0, want < 0)  # sign everywhere
     assert np.abs(got - want).max() < (1e-4 if use_native else 5 * TOL)
     assert (want < 0).sum() > 100  # the grid does see the inside
+
+
+def test_a_degenerate_triangle_changes_no_distance(tilted_box: tuple[np.ndarray, np.ndarray]) -> None:
+    """A zero-area triangle on the box's edge (two corners and their midpoint) adds no surface: the kernel's
+    triangle record (no normal for it) must not read it as a plane through the grid."""
+    if native.load() is None:
+        pytest.skip("no C compiler here: the native kernel cannot be built")
+    size, frame = tilted_box
+    v, f = from_manifold(box(size, frame))
+    a, b = f[0][0], f[0][1]
+    v2 = np.vstack([v, (v[a] + v[b]) / 2])
+    f2 = np.vstack([f, [[a, b, len(v)]]])
+    grid = Grid([[-0.2, -0.2, -0.2], [0.2, 0.2, 0.2]], (24, 24, 24))
+    assert np.abs(mesh_sdf_grid(v2, f2, grid) - mesh_sdf_grid(v, f, grid)).max() < 1e-12
+
+
+@pytest.mark.parametrize("use_native", [True, False], ids=["native", "numpy"])
+def test_column_tops_are_the_top_faces_of_a_tilted_box(tilted_box: tuple[np.ndarray, np.ndarray],
+                                                       use_native: bool) -> None:
+    if use_native and native.load() is None:
+        pytest.skip("no C compiler here: the native kernel cannot be built")
+    size, frame = tilted_box
+    v, f = from_manifold(box(size, frame))
+    grid = Grid([[-0.2, -0.2, -0.2], [0.2, 0.2, 0.2]], (40, 40, 8))
+    tops = column_tops(v, f, grid, native=use_native)
+    assert tops.shape == (40, 40)
+    # the reference: on each column's line (x, y), the highest z inside the box, by bisection on the analytic SDF
+    zs = np.linspace(-0.2, 0.2, 4001)
+    for i in range(0, 40, 3):
+        for j in range(0, 40, 3):
+            x, y = grid.axes[0][i], grid.axes[1][j]
+            d = analytic_box_sdf(np.column_stack([np.full_like(zs, x), np.full_like(zs, y), zs]), size, frame)
+            inside = np.flatnonzero(d < 0)
+            if len(inside) == 0:
+                assert np.isnan(tops[i, j]) or analytic_box_sdf(np.array([[x, y, tops[i, j]]]), size, frame)[0] < 1e-6
+                continue
+            assert tops[i, j] == pytest.approx(zs[inside[-1]], abs=2e-4)  # the grid of zs: 0.1 mm
+    assert np.isfinite(tops).sum() > 100 and np.isnan(tops).sum() > 100
+    assert np.isnan(column_tops(v[:0], f[:0], grid)).all()  # nothing: every line misses
 
 
 def test_boxes_sdf_is_the_analytic_box(tilted_box: tuple[np.ndarray, np.ndarray]) -> None:

@@ -384,6 +384,43 @@ def test_heights_reads_the_tops_of_boxes_where_they_stand() -> None:
     assert z.max() == z[cell(0.12, -0.08)]  # the tower is the largest value, where it stands
 
 
+def test_heights_from_the_mesh_reads_the_same_tops_as_from_the_sdf() -> None:
+    """The printing scene's path (``encode_mesh``: a ray per voxel column, no SDF) against ``encode`` of the mesh's
+    own SDF: the same cells stand, their tops agree to a fraction of a voxel, and flat tops read exactly."""
+    import functools
+
+    from geometry_service.lib import Grid as GeoGrid
+    from geometry_service.lib import mesh_sdf_grid
+    from geometry_service.lib.booleans import union
+    from geometry_service.lib.mesh import box, from_manifold
+
+    bounds = [[-0.25, -0.25, -0.02], [0.25, 0.25, 0.5]]
+    frames = np.tile(np.eye(4), (3, 1, 1))
+    frames[0, :3, 3] = [-0.1, 0.1, 0.045]  # a 9 cm block on the table
+    frames[1, :3, 3] = [0.12, -0.08, 0.15]  # a 30 cm column
+    frames[2, :3, :3] = [[np.cos(0.4), 0, np.sin(0.4)], [0, 1, 0], [-np.sin(0.4), 0, np.cos(0.4)]]
+    frames[2, :3, 3] = [-0.1, -0.12, 0.06]  # a tilted slab: its top is no voxel layer
+    sizes = [[0.09, 0.09, 0.09], [0.06, 0.06, 0.3], [0.12, 0.08, 0.04]]
+    v, f = from_manifold(functools.reduce(union, [box(np.array(sz), fr) for sz, fr in zip(sizes, frames, strict=True)]))
+    enc = make_encoder("heights16", (64, 64, 64), grid_bounds=bounds)
+    assert not enc.needs_sdf
+    from_mesh = enc.encode_mesh(v, f).reshape(16, 16)
+    from_sdf = enc.encode(mesh_sdf_grid(v, f, GeoGrid(bounds, (64, 64, 64)))).reshape(16, 16)
+
+    def cell(x: float, y: float) -> tuple[int, int]:
+        return int((x + 0.25) / 0.5 * 16), int((y + 0.25) / 0.5 * 16)
+
+    assert from_mesh[cell(-0.1, 0.1)] == pytest.approx(0.09, abs=1e-9)  # exact, not to a fraction of a voxel
+    assert from_mesh[cell(0.12, -0.08)] == pytest.approx(0.30, abs=1e-9)
+    assert from_mesh[cell(0.2, 0.2)] == 0.0
+    both = (from_mesh > 0) & (from_sdf > 0)
+    assert both.sum() >= 30 and np.all(from_mesh[from_sdf > 0] > 0)  # what the SDF reads, the mesh reads
+    assert np.abs(from_mesh[both] - from_sdf[both]).max() < 0.5 * (0.52 / 63)  # half a voxel in z
+    # the slab's low edge: columns that meet it between two voxel layers stand only for the mesh's reading
+    only_mesh = np.argwhere((from_mesh > 0) & (from_sdf == 0))
+    assert 0 < len(only_mesh) <= 3 and all(i < cell(-0.1, -0.12)[0] for i, _ in only_mesh)
+
+
 def test_heights_refuses_what_it_cannot_read() -> None:
     with pytest.raises(ValueError, match="grid_bounds"):
         make_encoder("heights16", (64, 64, 64))

@@ -5,45 +5,58 @@
 #include <math.h>
 #include <stddef.h>
 
-static double dot3(const double *a, const double *b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
+/* A triangle record (TREC doubles, built by native.py): a, ab = b - a, ac = c - a, the unit normal n (all zero for
+ * a degenerate triangle), ab.ab, ab.ac, ac.ac, n.a. */
+#define TREC 16
 
-/* squared distance from p to triangle t (9 doubles), Ericson RTCD 5.1.5 */
+/* squared distance from p to triangle record t: Ericson RTCD 5.1.5's regions, with the edge dot products
+ * from the record (bp = ap - ab, cp = ap - ac) and the face region as the squared plane distance */
 static double tri_d2(const double *p, const double *t) {
-    const double *a = t, *b = t + 3, *c = t + 6;
-    double ab[3], ac[3], ap[3], bp[3], cp[3], q[3];
-    for (int i = 0; i < 3; i++) {
-        ab[i] = b[i] - a[i]; ac[i] = c[i] - a[i]; ap[i] = p[i] - a[i]; bp[i] = p[i] - b[i]; cp[i] = p[i] - c[i];
+    const double *ab = t + 3, *ac = t + 6, *n = t + 9;
+    double ap0 = p[0] - t[0], ap1 = p[1] - t[1], ap2 = p[2] - t[2];
+    double d1 = ab[0] * ap0 + ab[1] * ap1 + ab[2] * ap2, d2 = ac[0] * ap0 + ac[1] * ap1 + ac[2] * ap2;
+    double q0, q1, q2;
+    if (d1 <= 0 && d2 <= 0) return ap0 * ap0 + ap1 * ap1 + ap2 * ap2;
+    double d3 = d1 - t[12], d4 = d2 - t[13];
+    if (d3 >= 0 && d4 <= d3) { q0 = ap0 - ab[0]; q1 = ap1 - ab[1]; q2 = ap2 - ab[2]; return q0 * q0 + q1 * q1 + q2 * q2; }
+    double d5 = d1 - t[13], d6 = d2 - t[14];
+    if (d6 >= 0 && d5 <= d6) { q0 = ap0 - ac[0]; q1 = ap1 - ac[1]; q2 = ap2 - ac[2]; return q0 * q0 + q1 * q1 + q2 * q2; }
+    double vc = d1 * d4 - d3 * d2, vb = d5 * d2 - d1 * d6, va = d3 * d6 - d5 * d4;
+    if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+        double v = d1 / (d1 - d3);
+        q0 = ap0 - v * ab[0]; q1 = ap1 - v * ab[1]; q2 = ap2 - v * ab[2];
+    } else if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+        double w = d2 / (d2 - d6);
+        q0 = ap0 - w * ac[0]; q1 = ap1 - w * ac[1]; q2 = ap2 - w * ac[2];
+    } else if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+        double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+        q0 = ap0 - ab[0] - w * (ac[0] - ab[0]); q1 = ap1 - ab[1] - w * (ac[1] - ab[1]);
+        q2 = ap2 - ab[2] - w * (ac[2] - ab[2]);
+    } else if (n[0] != 0.0 || n[1] != 0.0 || n[2] != 0.0) {
+        double s = n[0] * ap0 + n[1] * ap1 + n[2] * ap2;
+        return s * s;
+    } else {
+        double den = 1.0 / (va + vb + vc), v = vb * den, w = vc * den;
+        q0 = ap0 - ab[0] * v - ac[0] * w; q1 = ap1 - ab[1] * v - ac[1] * w; q2 = ap2 - ab[2] * v - ac[2] * w;
     }
-    double d1 = dot3(ab, ap), d2 = dot3(ac, ap), d3 = dot3(ab, bp), d4 = dot3(ac, bp);
-    double d5 = dot3(ab, cp), d6 = dot3(ac, cp);
-    if (d1 <= 0 && d2 <= 0) { for (int i = 0; i < 3; i++) q[i] = a[i]; }
-    else if (d3 >= 0 && d4 <= d3) { for (int i = 0; i < 3; i++) q[i] = b[i]; }
-    else if (d6 >= 0 && d5 <= d6) { for (int i = 0; i < 3; i++) q[i] = c[i]; }
-    else {
-        double vc = d1 * d4 - d3 * d2, vb = d5 * d2 - d1 * d6, va = d3 * d6 - d5 * d4;
-        if (vc <= 0 && d1 >= 0 && d3 <= 0) {
-            double v = d1 / (d1 - d3); for (int i = 0; i < 3; i++) q[i] = a[i] + v * ab[i];
-        } else if (vb <= 0 && d2 >= 0 && d6 <= 0) {
-            double w = d2 / (d2 - d6); for (int i = 0; i < 3; i++) q[i] = a[i] + w * ac[i];
-        } else if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
-            double w = (d4 - d3) / ((d4 - d3) + (d5 - d6)); for (int i = 0; i < 3; i++) q[i] = b[i] + w * (c[i] - b[i]);
-        } else {
-            double den = 1.0 / (va + vb + vc), v = vb * den, w = vc * den;
-            for (int i = 0; i < 3; i++) q[i] = a[i] + ab[i] * v + ac[i] * w;
-        }
-    }
-    double dx = p[0] - q[0], dy = p[1] - q[1], dz = p[2] - q[2];
-    return dx * dx + dy * dy + dz * dz;
+    return q0 * q0 + q1 * q1 + q2 * q2;
+}
+
+/* the squared distance from p to the triangle's plane: a lower bound of tri_d2 (zero for a degenerate one) */
+static inline double plane_d2(const double *p, const double *t) {
+    double s = t[9] * p[0] + t[10] * p[1] + t[11] * p[2] - t[15];
+    return s * s;
 }
 
 static int clampi(int v, int lo, int hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
-/* best_d2 (n, filled with +inf) and best_tri (n, filled with -1) are updated in place. */
-void sdf_band(const double *tri, long ntri, const double *origin, const double *h, const long *shape,
-              double band, double *best_d2, long *best_tri) {
+/* tri (ntri, 9): the vertices; rec (ntri, TREC) their records. best_d2 (n, filled with +inf) and best_tri (n,
+ * filled with -1) are updated in place. */
+void sdf_band(const double *tri, const double *rec, long ntri, const double *origin, const double *h,
+              const long *shape, double band, double *best_d2, long *best_tri) {
     long nx = shape[0], ny = shape[1], nz = shape[2];
     for (long t = 0; t < ntri; t++) {
-        const double *v = tri + 9 * t;
+        const double *v = tri + 9 * t, *r = rec + TREC * t;
         int lo[3], hi[3];
         for (int ax = 0; ax < 3; ax++) {
             double mn = fmin(v[ax], fmin(v[3 + ax], v[6 + ax])), mx = fmax(v[ax], fmax(v[3 + ax], v[6 + ax]));
@@ -55,16 +68,17 @@ void sdf_band(const double *tri, long ntri, const double *origin, const double *
                 for (int k = lo[2]; k <= hi[2]; k++) {
                     double p[3] = {origin[0] + i * h[0], origin[1] + j * h[1], origin[2] + k * h[2]};
                     long idx = ((long)i * ny + j) * nz + k;
-                    double d2 = tri_d2(p, v);
+                    if (plane_d2(p, r) >= best_d2[idx]) continue; /* not nearer than the best so far */
+                    double d2 = tri_d2(p, r);
                     if (d2 < best_d2[idx]) { best_d2[idx] = d2; best_tri[idx] = t; }
                 }
     }
     (void)nx;
 }
 
-/* sph: per triangle centroid (3) and the radius of the sphere about it holding the triangle (1); best is
+/* rec: the triangle records; sph: per triangle centroid (3) and the radius of the sphere about it holding the triangle (1); best is
  * sqrt(best_d2[idx]) of the voxel when its sweep step began (a stale, larger value only lets more through) */
-static inline void check(const double *tri, const double *sph, const double *p, long idx, long nidx,
+static inline void check(const double *rec, const double *sph, const double *p, long idx, long nidx,
                          double *best_d2, long *best_tri, double best) {
     long t = best_tri[nidx];
     if (t < 0 || t == best_tri[idx]) return;
@@ -72,11 +86,13 @@ static inline void check(const double *tri, const double *sph, const double *p, 
     double dx = p[0] - s[0], dy = p[1] - s[1], dz = p[2] - s[2];
     double reach = best + s[3];
     if (dx * dx + dy * dy + dz * dz >= reach * reach) return; /* the triangle's sphere lies beyond the best */
-    double d2 = tri_d2(p, tri + 9 * t);
+    const double *r = rec + TREC * t;
+    if (plane_d2(p, r) >= best_d2[idx]) return;
+    double d2 = tri_d2(p, r);
     if (d2 < best_d2[idx]) { best_d2[idx] = d2; best_tri[idx] = t; }
 }
 
-void sdf_sweep(const double *tri, const double *sph, const double *origin, const double *h, const long *shape,
+void sdf_sweep(const double *rec, const double *sph, const double *origin, const double *h, const long *shape,
                int rounds, int diagonals, double band, double *best_d2, long *best_tri) {
     double final_d2 = band * band;
     long nx = shape[0], ny = shape[1], nz = shape[2];
@@ -96,14 +112,14 @@ void sdf_sweep(const double *tri, const double *sph, const double *origin, const
                         if (!diagonals && best_tri[a] == t0 && best_tri[b] == t0 && best_tri[c] == t0) continue;
                         double best = isinf(best_d2[idx]) ? INFINITY : sqrt(best_d2[idx]);
                         double p[3] = {origin[0] + i * h[0], origin[1] + j * h[1], origin[2] + k * h[2]};
-                        check(tri, sph, p, idx, a, best_d2, best_tri, best);
-                        check(tri, sph, p, idx, b, best_d2, best_tri, best);
-                        check(tri, sph, p, idx, c, best_d2, best_tri, best);
+                        check(rec, sph, p, idx, a, best_d2, best_tri, best);
+                        check(rec, sph, p, idx, b, best_d2, best_tri, best);
+                        check(rec, sph, p, idx, c, best_d2, best_tri, best);
                         if (diagonals) {
-                            check(tri, sph, p, idx, ((i - di) * ny + (j - dj)) * nz + k, best_d2, best_tri, best);
-                            check(tri, sph, p, idx, ((i - di) * ny + j) * nz + (k - dk), best_d2, best_tri, best);
-                            check(tri, sph, p, idx, (i * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri, best);
-                            check(tri, sph, p, idx, ((i - di) * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri,
+                            check(rec, sph, p, idx, ((i - di) * ny + (j - dj)) * nz + k, best_d2, best_tri, best);
+                            check(rec, sph, p, idx, ((i - di) * ny + j) * nz + (k - dk), best_d2, best_tri, best);
+                            check(rec, sph, p, idx, (i * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri, best);
+                            check(rec, sph, p, idx, ((i - di) * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri,
                                   best);
                         }
                     }
@@ -148,4 +164,33 @@ void sdf_parity(const double *tri, long ntri, const double *origin, const double
                 inside[(i * ny + j) * nz + k] = (unsigned char)(c & 1);
             }
         }
+}
+
+/* The highest crossing z of the same vertical lines as sdf_parity (offset by jx, jy) with the triangles, per voxel
+ * column: tops (nx*ny) is filled with -inf by the caller and keeps it where a line crosses nothing. */
+void sdf_column_tops(const double *tri, long ntri, const double *origin, const double *h, const long *shape,
+                     double jx, double jy, double *tops) {
+    long ny = shape[1];
+    for (long t = 0; t < ntri; t++) {
+        const double *v = tri + 9 * t;
+        double x0 = v[0], y0 = v[1], z0 = v[2], x1 = v[3], y1 = v[4], z1 = v[5], x2 = v[6], y2 = v[7], z2 = v[8];
+        double det = (y1 - y2) * (x0 - x2) + (x2 - x1) * (y0 - y2);
+        if (fabs(det) < 1e-300) continue;
+        int lo[2], hi[2];
+        for (int ax = 0; ax < 2; ax++) {
+            double mn = fmin(v[ax], fmin(v[3 + ax], v[6 + ax])), mx = fmax(v[ax], fmax(v[3 + ax], v[6 + ax]));
+            lo[ax] = clampi((int)ceil((mn - origin[ax]) / h[ax]) - 1, 0, (int)shape[ax] - 1);
+            hi[ax] = clampi((int)floor((mx - origin[ax]) / h[ax]) + 1, -1, (int)shape[ax] - 1);
+        }
+        for (int i = lo[0]; i <= hi[0]; i++)
+            for (int j = lo[1]; j <= hi[1]; j++) {
+                double x = origin[0] + i * h[0] + jx, y = origin[1] + j * h[1] + jy;
+                double l0 = ((y1 - y2) * (x - x2) + (x2 - x1) * (y - y2)) / det;
+                double l1 = ((y2 - y0) * (x - x2) + (x0 - x2) * (y - y2)) / det;
+                double l2 = 1.0 - l0 - l1;
+                if (!(l0 > 0 && l1 > 0 && l2 > 0)) continue;
+                double zc = l0 * z0 + l1 * z1 + l2 * z2;
+                if (zc > tops[(long)i * ny + j]) tops[(long)i * ny + j] = zc;
+            }
+    }
 }

@@ -306,9 +306,14 @@ class PrintingScene(Scene):
             self._obs = None
             return None
         t0 = time.perf_counter()
-        grid = self._sdf()
-        t1 = time.perf_counter()
-        self._obs = self.encoder.to_wire(self.encoder.encode(grid))
+        if self.encoder.needs_sdf:
+            grid = self._sdf()
+            t1 = time.perf_counter()
+            z = self.encoder.encode(grid)
+        else:  # it reads the mesh: no SDF (stage "sdf" 0)
+            t1 = t0
+            z = self.encoder.encode_mesh(*self.structure.mesh())
+        self._obs = self.encoder.to_wire(z)
         if stages is not None:
             stages["sdf"], stages["encode"] = t1 - t0, time.perf_counter() - t1
         return self._obs
