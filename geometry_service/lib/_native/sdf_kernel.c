@@ -126,11 +126,12 @@ void sdf_sweep(const double *rec, const double *sph, const double *origin, const
         }
 }
 
-/* Inside mask by parity of crossings of rays along +z through the voxel columns, offset by (jx, jy) so that
- * no ray meets an edge or a vertex exactly. inside (n) is zeroed by the caller; counts (nx*ny*(nz+1)) too. */
-void sdf_parity(const double *tri, long ntri, const double *origin, const double *h, const long *shape,
-                double jx, double jy, int *counts, unsigned char *inside) {
-    long nx = shape[0], ny = shape[1], nz = shape[2];
+/* The crossings of vertical lines through the voxel columns, offset by (jx, jy) so that no line meets an edge or a
+ * vertex exactly, with the triangles: counts (nx*ny*(nz+1)), where given, counts them per column and voxel layer
+ * (crossing z in (z[k-1], z[k]] at k); tops (nx*ny), where given, keeps each line's highest crossing z. */
+static void crossings(const double *tri, long ntri, const double *origin, const double *h, const long *shape,
+                      double jx, double jy, int *counts, double *tops) {
+    long ny = shape[1], nz = shape[2];
     for (long t = 0; t < ntri; t++) {
         const double *v = tri + 9 * t;
         double x0 = v[0], y0 = v[1], z0 = v[2], x1 = v[3], y1 = v[4], z1 = v[5], x2 = v[6], y2 = v[7], z2 = v[8];
@@ -150,12 +151,24 @@ void sdf_parity(const double *tri, long ntri, const double *origin, const double
                 double l2 = 1.0 - l0 - l1;
                 if (!(l0 > 0 && l1 > 0 && l2 > 0)) continue;
                 double zc = l0 * z0 + l1 * z1 + l2 * z2;
-                long k0 = (long)floor((zc - origin[2]) / h[2]) + 1;
-                if (k0 < 0) k0 = 0;
-                if (k0 > nz) k0 = nz;
-                counts[((long)i * ny + j) * (nz + 1) + k0] += 1;
+                long col = (long)i * ny + j;
+                if (tops && zc > tops[col]) tops[col] = zc;
+                if (counts) {
+                    long k0 = (long)floor((zc - origin[2]) / h[2]) + 1;
+                    if (k0 < 0) k0 = 0;
+                    if (k0 > nz) k0 = nz;
+                    counts[col * (nz + 1) + k0] += 1;
+                }
             }
     }
+}
+
+/* Inside mask by parity of the crossings along +z (see crossings). inside (n) is zeroed by the caller; counts
+ * (nx*ny*(nz+1)) too. */
+void sdf_parity(const double *tri, long ntri, const double *origin, const double *h, const long *shape,
+                double jx, double jy, int *counts, unsigned char *inside) {
+    long nx = shape[0], ny = shape[1], nz = shape[2];
+    crossings(tri, ntri, origin, h, shape, jx, jy, counts, NULL);
     for (long i = 0; i < nx; i++)
         for (long j = 0; j < ny; j++) {
             int c = 0;
@@ -166,31 +179,9 @@ void sdf_parity(const double *tri, long ntri, const double *origin, const double
         }
 }
 
-/* The highest crossing z of the same vertical lines as sdf_parity (offset by jx, jy) with the triangles, per voxel
- * column: tops (nx*ny) is filled with -inf by the caller and keeps it where a line crosses nothing. */
+/* The highest crossing z of the same lines with the triangles, per voxel column: tops (nx*ny) is filled with -inf
+ * by the caller and keeps it where a line crosses nothing. */
 void sdf_column_tops(const double *tri, long ntri, const double *origin, const double *h, const long *shape,
                      double jx, double jy, double *tops) {
-    long ny = shape[1];
-    for (long t = 0; t < ntri; t++) {
-        const double *v = tri + 9 * t;
-        double x0 = v[0], y0 = v[1], z0 = v[2], x1 = v[3], y1 = v[4], z1 = v[5], x2 = v[6], y2 = v[7], z2 = v[8];
-        double det = (y1 - y2) * (x0 - x2) + (x2 - x1) * (y0 - y2);
-        if (fabs(det) < 1e-300) continue;
-        int lo[2], hi[2];
-        for (int ax = 0; ax < 2; ax++) {
-            double mn = fmin(v[ax], fmin(v[3 + ax], v[6 + ax])), mx = fmax(v[ax], fmax(v[3 + ax], v[6 + ax]));
-            lo[ax] = clampi((int)ceil((mn - origin[ax]) / h[ax]) - 1, 0, (int)shape[ax] - 1);
-            hi[ax] = clampi((int)floor((mx - origin[ax]) / h[ax]) + 1, -1, (int)shape[ax] - 1);
-        }
-        for (int i = lo[0]; i <= hi[0]; i++)
-            for (int j = lo[1]; j <= hi[1]; j++) {
-                double x = origin[0] + i * h[0] + jx, y = origin[1] + j * h[1] + jy;
-                double l0 = ((y1 - y2) * (x - x2) + (x2 - x1) * (y - y2)) / det;
-                double l1 = ((y2 - y0) * (x - x2) + (x0 - x2) * (y - y2)) / det;
-                double l2 = 1.0 - l0 - l1;
-                if (!(l0 > 0 && l1 > 0 && l2 > 0)) continue;
-                double zc = l0 * z0 + l1 * z1 + l2 * z2;
-                if (zc > tops[(long)i * ny + j]) tops[(long)i * ny + j] = zc;
-            }
-    }
+    crossings(tri, ntri, origin, h, shape, jx, jy, NULL, tops);
 }
