@@ -1,7 +1,7 @@
 """The SDF kernel in C (``_native/sdf_kernel.c``), built on first use with the system C compiler.
 
 numpy alone needed 150-700 ms for a 64^3 SDF of a 30-segment state (2,400 triangles) and still erred by 5 mm
-far from the surface (bench/geometry_sdf.py); the loops below take about 45 ms and are exact to 0.1 mm.
+far from the surface (bench/geometry_sdf.py); the loops below take about 50 ms and are exact to 0.25 mm.
 Built and cached by the kit's :func:`services.native.build_and_load` (``$DEEPBUILDER_CACHE``, named by the hash of
 the source, the flags and the CPU model, so a change rebuilds). No compiler: :func:`load` returns None and
 :mod:`sdf` takes its numpy path.

@@ -6,7 +6,7 @@ Three paths, measured in ``bench/geometry_sdf.py`` (30-segment state, 64^3 grid,
   ``SDF_BAND_VOXELS`` voxels around every triangle, then the closest triangle is propagated by fast sweeping
   (8 octant orders, each voxel scoring its 3 causal neighbours' triangles exactly, as Bridson's makelevelset3);
   the sign comes from ray parity along z through the voxel columns. The loops run in C (:mod:`native`, built
-  on first use): about 45 ms and 0.08 mm max error on a 30-segment state (2,400 triangles). Chosen because it
+  on first use): about 50 ms and 0.23 mm max error on a 30-segment state (2,600 triangles). Chosen because it
   is general (client meshes, printed segments with missing corners are not boxes) and met both targets.
   Without a C compiler the same steps run in numpy (band pairs, then ``distance_transform_edt`` to carry
   closest points): 150+ ms and up to 5 mm error far from the surface.

@@ -2,7 +2,8 @@
 
 After every action the printing scene computes the SDF of the state mesh over the play volume
 (``geometry_service.lib.sdf.mesh_sdf_grid``: ``(64, 64, 64)`` float, metres, negative inside) and encodes it here,
-in the simulation worker, so that the reply carries the encoded values and not the 1 MiB grid. The paper (3.2,
+in the simulation worker, so that the reply carries the encoded values and not the 1 MiB grid (an encoder with
+``needs_sdf`` False, ``heights16``, reads the state mesh instead and no SDF is computed). The paper (3.2,
 "State compression R2", Fig. 12) compares a convolutional autoencoder (CAE-144, CAE-256) with CANDECOMP/PARAFAC
 tensor decompositions (CP-1, CP-4, CP-12) and chooses CAE-144. All of them are here, plus the raw SDF:
 
