@@ -45,7 +45,7 @@ def load() -> ctypes.CDLL | None:
         return None
     lib.sdf_band.argtypes = [_D, _D, ctypes.c_long, _D, _D, _L, ctypes.c_double, _D, _L]
     lib.sdf_band.restype = None
-    lib.sdf_sweep.argtypes = [_D, _D, _D, _D, _L, ctypes.c_int, ctypes.c_int, ctypes.c_double, _D, _L]
+    lib.sdf_sweep.argtypes = [_D, _D, _D, _L, ctypes.c_int, ctypes.c_int, ctypes.c_double, _D, _L]
     lib.sdf_sweep.restype = None
     lib.sdf_parity.argtypes = [_D, ctypes.c_long, _D, _D, _L, ctypes.c_double, ctypes.c_double, _I, _U8]
     lib.sdf_parity.restype = None
@@ -88,11 +88,7 @@ def signed_grid(tri: np.ndarray, origin: np.ndarray, spacing: np.ndarray, shape:
     rec = triangle_records(tri)
     lib.sdf_band(t, rec, len(tri), o, h, s, float(band), d2, best)
     t1 = time.perf_counter()
-    centre = tri.mean(axis=1)
-    radius = np.linalg.norm(tri - centre[:, None, :], axis=2).max(axis=1)
-    sph = np.ascontiguousarray(np.column_stack([centre, radius]), dtype=np.float64).reshape(-1)
-    t2 = time.perf_counter()
-    lib.sdf_sweep(rec, sph, o, h, s, int(rounds), int(diagonals), float(band), d2, best)
+    lib.sdf_sweep(rec, o, h, s, int(rounds), int(diagonals), float(band), d2, best)
     t3 = time.perf_counter()
     counts = np.zeros(int(shape[0] * shape[1] * (shape[2] + 1)), dtype=np.int32)
     inside = np.zeros(n, dtype=np.uint8)
@@ -101,7 +97,7 @@ def signed_grid(tri: np.ndarray, origin: np.ndarray, spacing: np.ndarray, shape:
     dist = np.sqrt(d2)
     out = np.where(inside.astype(bool), -dist, dist).reshape(shape)
     if timings is not None:
-        timings.update(band=t1 - t0, sweep=t3 - t2, parity=t4 - t3, total=time.perf_counter() - t0)
+        timings.update(band=t1 - t0, sweep=t3 - t1, parity=t4 - t3, total=time.perf_counter() - t0)
     return out
 
 

@@ -76,23 +76,19 @@ void sdf_band(const double *tri, const double *rec, long ntri, const double *ori
     (void)nx;
 }
 
-/* rec: the triangle records; sph: per triangle centroid (3) and the radius of the sphere about it holding the triangle (1); best is
- * sqrt(best_d2[idx]) of the voxel when its sweep step began (a stale, larger value only lets more through) */
-static inline void check(const double *rec, const double *sph, const double *p, long idx, long nidx,
-                         double *best_d2, long *best_tri, double best) {
+/* rec: the triangle records. The neighbour nidx's triangle is scored for the voxel idx at p unless its plane is
+ * already no nearer than the voxel's best (a bounding sphere test before it rejected under 1 % of the pairs and
+ * cost a square root per voxel: dropped, the same distances bit for bit) */
+static inline void check(const double *rec, const double *p, long idx, long nidx, double *best_d2, long *best_tri) {
     long t = best_tri[nidx];
     if (t < 0 || t == best_tri[idx]) return;
-    const double *s = sph + 4 * t;
-    double dx = p[0] - s[0], dy = p[1] - s[1], dz = p[2] - s[2];
-    double reach = best + s[3];
-    if (dx * dx + dy * dy + dz * dz >= reach * reach) return; /* the triangle's sphere lies beyond the best */
     const double *r = rec + TREC * t;
     if (plane_d2(p, r) >= best_d2[idx]) return;
     double d2 = tri_d2(p, r);
     if (d2 < best_d2[idx]) { best_d2[idx] = d2; best_tri[idx] = t; }
 }
 
-void sdf_sweep(const double *rec, const double *sph, const double *origin, const double *h, const long *shape,
+void sdf_sweep(const double *rec, const double *origin, const double *h, const long *shape,
                int rounds, int diagonals, double band, double *best_d2, long *best_tri) {
     double final_d2 = band * band;
     long nx = shape[0], ny = shape[1], nz = shape[2];
@@ -110,17 +106,17 @@ void sdf_sweep(const double *rec, const double *sph, const double *origin, const
                         long t0 = best_tri[idx];
                         /* all causal neighbours hold this voxel's triangle: nothing to offer (the common case) */
                         if (!diagonals && best_tri[a] == t0 && best_tri[b] == t0 && best_tri[c] == t0) continue;
-                        double best = isinf(best_d2[idx]) ? INFINITY : sqrt(best_d2[idx]);
                         double p[3] = {origin[0] + i * h[0], origin[1] + j * h[1], origin[2] + k * h[2]};
-                        check(rec, sph, p, idx, a, best_d2, best_tri, best);
-                        check(rec, sph, p, idx, b, best_d2, best_tri, best);
-                        check(rec, sph, p, idx, c, best_d2, best_tri, best);
+                        /* each distinct triangle once: scoring one again gives the same distance */
+                        long ta = best_tri[a], tb = best_tri[b], tc = best_tri[c];
+                        check(rec, p, idx, a, best_d2, best_tri);
+                        if (tb != ta) check(rec, p, idx, b, best_d2, best_tri);
+                        if (tc != ta && tc != tb) check(rec, p, idx, c, best_d2, best_tri);
                         if (diagonals) {
-                            check(rec, sph, p, idx, ((i - di) * ny + (j - dj)) * nz + k, best_d2, best_tri, best);
-                            check(rec, sph, p, idx, ((i - di) * ny + j) * nz + (k - dk), best_d2, best_tri, best);
-                            check(rec, sph, p, idx, (i * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri, best);
-                            check(rec, sph, p, idx, ((i - di) * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri,
-                                  best);
+                            check(rec, p, idx, ((i - di) * ny + (j - dj)) * nz + k, best_d2, best_tri);
+                            check(rec, p, idx, ((i - di) * ny + j) * nz + (k - dk), best_d2, best_tri);
+                            check(rec, p, idx, (i * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri);
+                            check(rec, p, idx, ((i - di) * ny + (j - dj)) * nz + (k - dk), best_d2, best_tri);
                         }
                     }
         }
