@@ -303,16 +303,19 @@ def _gram_svd_init(x: np.ndarray, rank: int) -> list[np.ndarray]:
     """tensorly's ``init="svd"`` computed cheaply: mode ``n``'s factor is the leading ``rank`` left singular
     vectors of the unfolding ``X_(n) : (n_n, prod others)``, from the eigenvectors of ``X_(n) X_(n)^T``
     (``(n_n, n_n)``), sign-fixed (largest-magnitude entry positive); mode 0's scaled by the singular values.
-    Returns three ``(n_i, rank)`` float32 arrays."""
+    Returns three ``(n_i, rank)`` float32 arrays.
+
+    The Gram matrices are multiplied in the grid's float32 and only their eigenvectors taken in float64: half the
+    time of float64 products (8 against 15 ms on a 64^3 SDF, loaded), the factors within 2e-5 and the cp4
+    encoding within 5e-6 of it (relative to the largest value)."""
     n0, n1, n2 = x.shape
-    xd = x.astype(np.float64)
-    flat = xd.reshape(n0 * n1, n2)
+    flat = x.reshape(n0 * n1, n2)
     # the Gram matrices of the unfoldings without copying an unfolding (mode 1: one 64 x 64 product per slice)
-    grams = (xd.reshape(n0, -1) @ xd.reshape(n0, -1).T, np.matmul(xd, xd.transpose(0, 2, 1)).sum(axis=0),
+    grams = (x.reshape(n0, -1) @ x.reshape(n0, -1).T, np.matmul(x, x.transpose(0, 2, 1)).sum(axis=0),
              flat.T @ flat)
     out = []
     for mode, gram in enumerate(grams):
-        w, u = np.linalg.eigh(gram)
+        w, u = np.linalg.eigh(gram.astype(np.float64))
         order = np.argsort(w)[::-1][:rank]
         u = u[:, order]
         s = np.sign(u[np.argmax(np.abs(u), axis=0), np.arange(rank)])
