@@ -70,7 +70,7 @@ def test_column_tops_are_the_top_faces_of_a_tilted_box(tilted_box: tuple[np.ndar
     grid = Grid([[-0.2, -0.2, -0.2], [0.2, 0.2, 0.2]], (40, 40, 8))
     tops = column_tops(v, f, grid, native=use_native)
     assert tops.shape == (40, 40)
-    # the reference: on each column's line (x, y), the highest z inside the box, by bisection on the analytic SDF
+    # the reference: on each column's line (x, y), the highest z inside the box, the analytic SDF sampled every 0.1 mm
     zs = np.linspace(-0.2, 0.2, 4001)
     for i in range(0, 40, 3):
         for j in range(0, 40, 3):

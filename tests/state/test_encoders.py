@@ -386,7 +386,8 @@ def test_heights_reads_the_tops_of_boxes_where_they_stand() -> None:
 
 def test_heights_from_the_mesh_reads_the_same_tops_as_from_the_sdf() -> None:
     """The printing scene's path (``encode_mesh``: a ray per voxel column, no SDF) against ``encode`` of the mesh's
-    own SDF: the same cells stand, their tops agree to a fraction of a voxel, and flat tops read exactly."""
+    own SDF: every cell that stands in the SDF's reading stands in the mesh's (and a sliver's few more), their tops
+    agree to half a voxel, and flat tops read exactly."""
     import functools
 
     from geometry_service.lib import Grid as GeoGrid
