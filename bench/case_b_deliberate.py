@@ -14,19 +14,21 @@ the plan's CSV files only; runs no env.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from agent.reproduce import read_evals  # noqa: E402
+
 
 def episodes(path: Path, play: int | None = None) -> dict[int, float]:
     """``seed -> segments printed`` of an evals.csv at ``play`` (None: its only or last play)."""
-    with path.open(newline="") as fh:
-        rows = list(csv.DictReader(fh))
-    at = max(int(r["play"]) for r in rows) if play is None else play
-    return {int(r["seed"]): float(r["final_segments"]) for r in rows if int(r["play"]) == at}
+    plays = read_evals(path)
+    return {int(r["seed"]): r["final_segments"] for r in plays[max(plays) if play is None else play]}
 
 
 def main() -> None:

@@ -27,7 +27,6 @@ from scipy import ndimage
 
 from geometry_service.errors import GeometryInputError
 from geometry_service.lib import native as _native
-from geometry_service.lib.native import signed_grid
 from geometry_service.lib.tolerances import (
     SDF_BAND_VOXELS,
     SDF_MAX_ABS_BOUND,
@@ -142,7 +141,7 @@ def mesh_sdf_grid(vertices: np.ndarray, faces: np.ndarray, grid: Grid, band_voxe
     band = float(band_voxels * h.max())
     origin = grid.bounds[0]
     if native:
-        out = signed_grid(tri, origin, h, grid.shape, band, _RAY_JITTER, SDF_SWEEP_ROUNDS)
+        out = _native.signed_grid(tri, origin, h, grid.shape, band, _RAY_JITTER, SDF_SWEEP_ROUNDS)
         if out is not None:
             if np.isinf(out).any():  # no voxel in the band: nothing to propagate from
                 raise GeometryInputError(_far_message(band))
