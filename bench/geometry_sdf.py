@@ -44,8 +44,8 @@ def timed(fn: Callable[[], np.ndarray], repeat: int) -> tuple[float, np.ndarray]
 
 def stages(v: np.ndarray, f: np.ndarray, grid: Grid, repeat: int) -> None:
     """Where the C kernel's time goes: the exact band, the closest-triangle sweeps, the parity sign, the rest
-    (numpy: the sphere bounds, square roots and signs), p50 of ``repeat`` runs each (the stage times
-    :func:`native.signed_grid` reports)."""
+    (numpy: square roots and signs; the triangle records count in the band), p50 of ``repeat`` runs each (the
+    stage times :func:`native.signed_grid` reports)."""
     tri = np.asarray(v, dtype=np.float64)[np.asarray(f)]
     band = float(SDF_BAND_VOXELS * grid.spacing.max())
     split: dict[str, list[float]] = {"band": [], "sweep": [], "parity": [], "total": []}
