@@ -67,11 +67,16 @@ Shared factors (each in [0, 1])
 ----------------------------------
 ``PAPER`` with proximity only with a print and the structure term's deformation factor from the finite-element
 analysis of the structure after the print (the scene's ``fe_analysis``, :mod:`geometry_service.lib.fe`) instead of
-the shape-matching displacement: ``f_def = 1 - min(max(u_max / fe_displacement_limit, utilisation), 1)`` with
-``u_max`` the largest displacement of the structure under its own weight (m) and ``utilisation`` its largest von
-Mises stress over the material's strength; a structure at its deflection limit (2 mm) or its strength earns no
-structure credit. The PBD model is not a structural measure: a 9 cm NinjaFlex cantilever sags 3-4 mm in it at any
-overhang (beam theory: 26 um at 9 cm, 7.7 mm at 45 cm), so its displacement measured attachment, not structure.
+the shape-matching displacement: ``f_def = 1 - min(max(u_max / u_limit, utilisation), 1)`` with ``u_max`` the
+largest displacement of the structure under its own weight (m), ``utilisation`` its largest von Mises stress over
+the material's strength and ``u_limit = max(fe_displacement_limit, fe_displacement_per_height * h)`` the
+deflection limit, ``h`` the structure's height after the print (``height_after``): h / 100 with a 2 mm floor, a
+limit that grows with the structure like a serviceability limit (span / 250 for steel and concrete; a soft
+filament such as NinjaFlex, E about 12 MPa, gets the looser h / 100). A structure at its deflection limit or its
+strength earns no structure credit. A fixed 2 mm limit (``fe_displacement_per_height: 0``) paid nothing for any
+NinjaFlex column of 0.7-0.9 m (they deflect 6-14 mm; bench/RESULTS.md, issue 31's pilot). The PBD model is not
+a structural measure: a 9 cm NinjaFlex cantilever sags 3-4 mm in it at any overhang (beam theory: 26 um at 9 cm,
+7.7 mm at 45 cm), so its displacement measured attachment, not structure.
 
 Gaming and bad values
 ---------------------
@@ -129,12 +134,15 @@ class PrintRewardParams:
     proximity_when: Literal["free", "printable"] = "free"
     #: what the structure term's deformation factor measures (PAPER): "pbd", the shape-matching model's mean segment
     #: displacement (the paper), or "fe", the finite-element analysis of the structure after the print (the scene's
-    #: fe_analysis): ``1 - min(max(fe_max_displacement / fe_displacement_limit, fe_utilisation), 1)``, 0 for a
-    #: structure at its deflection limit or its strength
+    #: fe_analysis): ``1 - min(max(fe_max_displacement / limit, fe_utilisation), 1)``, 0 for a structure at its
+    #: deflection limit or its strength (:func:`fe_limit`)
     deformation: Literal["pbd", "fe"] = "pbd"
-    #: the largest displacement (m) at which an FE-analysed structure is at its limit (about span / 250 for a 45 cm
-    #: overhang: a serviceability limit, not a failure)
+    #: the smallest deflection limit (m): the displacement at which an FE-analysed structure is at its limit however
+    #: low it is (about span / 250 for a 45 cm overhang: a serviceability limit, not a failure)
     fe_displacement_limit: float = 0.002
+    #: the deflection limit per metre of structure height (m/m): the limit is ``max(fe_displacement_limit,
+    #: fe_displacement_per_height * height_after)``; 0 keeps the fixed limit
+    fe_displacement_per_height: float = 0.0
     # -- ORIGINAL
     stage_self: float = 0.0
     stage_table: float = 0.04
@@ -187,7 +195,7 @@ PAPER = PrintRewardParams()
 ORIGINAL = PrintRewardParams(preset="original")
 #: the structure term on the FE analysis (issue 31), proximity only with a print (the print-gated reward it is
 #: compared with is ``{"proximity_when": "printable"}``: the same but for the deformation factor)
-FE = PrintRewardParams(proximity_when="printable", deformation="fe")
+FE = PrintRewardParams(proximity_when="printable", deformation="fe", fe_displacement_per_height=0.01)
 PRESETS: dict[str, PrintRewardParams] = {"paper": PAPER, "original": ORIGINAL, "fe": FE}
 
 
@@ -268,8 +276,15 @@ def deformation_factor(displacement_mean: float, p: PrintRewardParams = PAPER) -
     return 1.0 - min(max(displacement_mean, 0.0) / p.displacement_worst, 1.0)
 
 
+def fe_limit(info: PrintStepInfo, p: PrintRewardParams = FE) -> float:
+    """The deflection limit (m) of the structure after the print: ``max(fe_displacement_limit,
+    fe_displacement_per_height * height_after)``; a non-finite or negative height gives the floor."""
+    h = info.height_after if math.isfinite(info.height_after) else 0.0
+    return max(p.fe_displacement_limit, p.fe_displacement_per_height * max(h, 0.0))
+
+
 def fe_factor(info: PrintStepInfo, p: PrintRewardParams = FE) -> float:
-    """``1 - min(max(fe_max_displacement / fe_displacement_limit, fe_utilisation), 1)``: 1 for a structure that
+    """``1 - min(max(fe_max_displacement / fe_limit, fe_utilisation), 1)``: 1 for a structure that
     does not move, 0 at its deflection limit or its strength (utilisation 1) and beyond; 0 for a non-finite or
     missing measure (raises when the scene does not report them at all: it needs ``fe_analysis``)."""
     u, util = info.fe_max_displacement, info.fe_utilisation
@@ -278,7 +293,7 @@ def fe_factor(info: PrintStepInfo, p: PrintRewardParams = FE) -> float:
                          "deformation, got none: configure the printing scene with fe_analysis: true")
     if not (math.isfinite(u) and math.isfinite(util)):
         return 0.0
-    return 1.0 - min(max(max(u, 0.0) / p.fe_displacement_limit, max(util, 0.0)), 1.0)
+    return 1.0 - min(max(max(u, 0.0) / fe_limit(info, p), max(util, 0.0)), 1.0)
 
 
 def _ratio(gain: float, norm: float) -> float:

@@ -113,3 +113,37 @@ def boxes_union(sizes: np.ndarray, transforms: np.ndarray) -> m3d.Manifold:
     """Union of oriented boxes. sizes : (k, 3); transforms : (k, 4, 4)."""
     parts = [box(s, t) for s, t in zip(sizes, transforms, strict=True)]
     return m3d.Manifold.batch_boolean(parts, m3d.OpType.Add)
+
+
+def tops_under(vertices: np.ndarray, faces: np.ndarray, xy: np.ndarray, floor: float = 0.0) -> np.ndarray:
+    """Return ``z : (n,) float64``, the highest point of the mesh's surface straight above each of ``xy : (n, 2)``
+    (m), or ``floor`` where nothing of it lies above (or where that is higher): a vertical ray cast from above
+    against ``vertices : (v, 3)`` / ``faces : (f, 3)``, exact and independent of anything else in a physics world
+    (a ray test there depends on which bodies stand in the way). Faces whose footprint has no area (walls) are
+    skipped; a point on a shared edge counts for both faces (the same z). Only the faces whose footprint's box
+    meets the points' box are tested: O(n * faces near the points)."""
+    pts = np.asarray(xy, dtype=np.float64).reshape(-1, 2)
+    out = np.full(len(pts), float(floor))
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if not len(pts) or not len(f):
+        return out
+    tri = v[f]  # (m, 3, 3)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    near = np.all(tri[:, :, :2].max(axis=1) >= lo, axis=1) & np.all(tri[:, :, :2].min(axis=1) <= hi, axis=1)
+    tri = tri[near]
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    e1, e2 = b[:, :2] - a[:, :2], c[:, :2] - a[:, :2]
+    det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]  # twice the footprint's signed area
+    flat = np.abs(det) > DEGENERATE_AREA
+    a, b, c, e1, e2, det = a[flat], b[flat], c[flat], e1[flat], e2[flat], det[flat]
+    if not len(det):
+        return out
+    d = pts[:, None, :] - a[None, :, :2]  # (n, m, 2)
+    u = (d[..., 0] * e2[:, 1] - d[..., 1] * e2[:, 0]) / det
+    w = (e1[:, 0] * d[..., 1] - e1[:, 1] * d[..., 0]) / det
+    eps = 1e-12
+    inside = (u >= -eps) & (w >= -eps) & (u + w <= 1.0 + eps)
+    z = a[:, 2] + u * (b[:, 2] - a[:, 2]) + w * (c[:, 2] - a[:, 2])
+    top = np.where(inside, z, -np.inf).max(axis=1)
+    return np.maximum(out, top)

@@ -20,6 +20,13 @@ AREA_EPS = 1e-8
 #: A face of the intersection lies on the candidate's boundary when it is this close to it.
 ON_CANDIDATE_FACE = 1e-6
 
+#: Heights read by ray casts are rounded to this (m). A ray cast again from below an arm link it looked through
+#: hits the same surface at a z that differs in the last bits (the hit is interpolated along a ray of another
+#: length), so without rounding a print's height, and every later tool path, depended on where the arm happened
+#: to stand (a dry run that checked poses first built another structure than the plan). 0.1 um is far below any
+#: printing tolerance and far above the 1e-15 m of that noise.
+RAY_HEIGHT_QUANTUM = 1e-7
+
 #: Default candidate (segment) size x, y, z in the TCP frame. 90 mm: the original reward normalises height
 #: gain by 90 mm and area gain by 8100 mm^2 (a 90 mm front face), so its segments were 90 mm cubes.
 DEFAULT_SEGMENT_SIZE = (0.09, 0.09, 0.09)

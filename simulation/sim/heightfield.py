@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
+from geometry_service.lib.tolerances import RAY_HEIGHT_QUANTUM
+
 
 @dataclass(frozen=True)
 class PlayField:
@@ -56,7 +58,8 @@ def heights_at(client: int, xy: np.ndarray, *, table_z: float = 0.0, ray_height:
                ignore: Iterable[int] = (), max_passes: int = 4) -> np.ndarray:
     """Return ``heights : (n,) float64``, the height above ``table_z`` of the highest surface under each point
     ``xy : (n, 2) float`` (0 where a ray hits nothing but ignored bodies; bodies in ``ignore`` are looked
-    through as in :func:`height_field`)."""
+    through as in :func:`height_field`), rounded to ``RAY_HEIGHT_QUANTUM`` (0.1 um) so that the result does not
+    depend on whether an ignored body stood in a ray's way."""
     ignored = set(ignore)
     n = len(xy)
     top = table_z + ray_height
@@ -82,7 +85,7 @@ def heights_at(client: int, xy: np.ndarray, *, table_z: float = 0.0, ray_height:
                 start_z[k] = min(z, aabb_min[2]) - 1e-4
                 again.append(k)
                 continue
-            h = z - table_z
+            h = round((z - table_z) / RAY_HEIGHT_QUANTUM) * RAY_HEIGHT_QUANTUM
             heights[k] = h if h > 0.0 else 0.0
         todo = again
     return np.array(heights, dtype=np.float64)

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from geometry_service.lib.candidate import rot_z
+from geometry_service.lib.mesh import tops_under
 from geometry_service.lib.toolpath import ToolPath
 from simulation.sim.cell import Cell, CellSpec, CollisionResult
-from simulation.sim.heightfield import heights_at
 from simulation.sim.pose_action import DOWN, PoseRange, box_corners, box_underside, held_box_extent
 from simulation.sim.tool_sweep import SweepResult, ToolSweep
 from simulation.sim.ur10 import quat_from_matrix
@@ -142,17 +142,19 @@ class PrintCell:
         """The TCP's z (m) that sinks the candidate the action's depth (``a_height`` in [-1, 1] over
         ``pose_embed_range``) below where it first touches what lies under it when lowered vertically, for ``tcp :
         (4, 4)`` (its x, y and lean) and the candidate's ``rotation`` (rad). What lies under it is the state mesh
-        as last set, else the table (z = 0), read by rays that look through the robot."""
+        as last set, else the table (z = 0), read straight from the mesh (:func:`tops_under`)."""
         turn = tcp[:3, :3] @ rot_z(rotation)
         grid, _ = held_box_extent(turn, self.cfg.segment_size, samples=UNDERSIDE_SAMPLES)
         offsets = np.vstack([grid, box_corners(turn, self.cfg.segment_size)[:, :2]])  # on a plane a corner touches
         below = box_underside(turn, self.cfg.segment_size, offsets)
         hit = ~np.isnan(below)
-        # the rays start just above the structure's top (never inside it, however tall it grew), so that the arm
-        # rarely lies in their way; where it does they look through it
-        highest = float(self._state[0][:, 2].max()) if self._state is not None and len(self._state[0]) else 0.0
-        under = heights_at(self.cell.client, offsets[hit] + tcp[:2, 3], ray_height=max(highest, 0.0) + 0.05,
-                           ignore=(self.cell.robot,))
+        # straight down onto the state mesh itself (exact): rays in the physics world saw the arm where it last
+        # stood and looked through it from below a link's box, which could start them inside a block (a print on a
+        # block went to the table, or not, as the arm's last pose had it)
+        if self._state is not None:
+            under = tops_under(*self._state, offsets[hit] + tcp[:2, 3])
+        else:
+            under = np.zeros(int(hit.sum()))
         e0, e1 = self.cfg.pose_embed_range
         depth = e0 + 0.5 * (e1 - e0) * (a_height + 1.0)
         return float(np.max(under - below[hit])) - depth

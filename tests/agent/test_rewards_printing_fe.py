@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from agent.envs.printing_api import PrintStepInfo, parse_step
-from agent.rewards_printing import FE, PAPER, PRESETS, PrintRewardParams, fe_factor, print_reward
+from agent.rewards_printing import FE, PAPER, PRESETS, PrintRewardParams, fe_factor, fe_limit, print_reward
 from tests.agent.test_rewards_printing import _random_info, info, printed
 
 
@@ -87,3 +87,20 @@ def test_bad_params() -> None:
         PrintRewardParams(deformation="beam")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="fe_displacement_limit"):
         PrintRewardParams(fe_displacement_limit=0.0)
+
+
+def test_the_deflection_limit_grows_with_the_structure() -> None:
+    """The fe preset's limit is h / 100 with a 2 mm floor: a 0.8 m NinjaFlex column that deflects 6 mm (the pilot's
+    print-gated structures) keeps a quarter of its structure credit, one that deflects 12 mm (the fe arm's) none;
+    a low structure keeps the 2 mm floor; a fixed limit (per-height 0) pays neither column anything."""
+    assert fe_limit(fe_printed(0.0, 0.0, height_after=0.8)) == pytest.approx(0.008)
+    assert fe_limit(fe_printed(0.0, 0.0, height_after=0.05)) == pytest.approx(0.002)
+    assert fe_limit(fe_printed(0.0, 0.0, height_after=math.nan)) == pytest.approx(0.002)
+    assert fe_factor(fe_printed(0.006, 0.01, height_after=0.8)) == pytest.approx(0.25)
+    assert fe_factor(fe_printed(0.012, 0.01, height_after=0.8)) == 0.0
+    fixed = PrintRewardParams(proximity_when="printable", deformation="fe")
+    assert fe_factor(fe_printed(0.006, 0.01, height_after=0.8), fixed) == 0.0
+    # the same deflection on a lower structure is further over its limit
+    assert fe_factor(fe_printed(0.004, 0.0, height_after=0.8)) > fe_factor(fe_printed(0.004, 0.0, height_after=0.5))
+    with pytest.raises(ValueError, match="fe_displacement_per_height"):
+        PrintRewardParams(fe_displacement_per_height=-0.01)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from geometry_service.errors import InvalidMesh
-from geometry_service.lib.mesh import box, from_manifold, to_manifold
+from geometry_service.lib.mesh import box, from_manifold, to_manifold, tops_under
 from geometry_service.lib.tolerances import MeshLimits
 
 
@@ -53,3 +53,24 @@ def test_zero_area_triangle_refused(cube: tuple[np.ndarray, np.ndarray]) -> None
 def test_over_large_mesh_refused(cube: tuple[np.ndarray, np.ndarray]) -> None:
     with pytest.raises(InvalidMesh, match="at most 100 vertices and 11 faces, got 8 vertices and 12 faces"):
         to_manifold(*cube, limits=MeshLimits(max_vertices=100, max_faces=11))
+
+
+def test_tops_under_reads_the_highest_surface_straight_above() -> None:
+    """Two stacked boxes and a leaning one: the top face where a point lies under a box, the floor where nothing
+    does, the upper box where they stack, the leaning box's top face interpolated on the plane (hand values)."""
+    def at(x: float, y: float, z: float, tilt: float = 0.0) -> np.ndarray:
+        c, s = np.cos(tilt), np.sin(tilt)
+        return np.array([[c, 0, s, x], [0, 1, 0, y], [-s, 0, c, z], [0, 0, 0, 1.0]])
+
+    solid = box((0.1, 0.1, 0.1), at(0, 0, 0.05)) + box((0.1, 0.1, 0.1), at(0, 0, 0.15))
+    v, f = from_manifold(solid)
+    z = tops_under(v, f, np.array([[0.0, 0.0], [0.049, -0.049], [0.2, 0.0], [0.05, 0.0]]))
+    np.testing.assert_allclose(z, [0.2, 0.2, 0.0, 0.2], atol=1e-12)
+    tilt = np.radians(20.0)
+    v2, f2 = from_manifold(box((0.2, 0.2, 0.02), at(1.0, 0.0, 0.5, tilt)))
+    # the top face's plane through (1 + 0.01 sin t, 0, 0.5 + 0.01 cos t) with normal (sin t, 0, cos t)
+    x = 1.03
+    expected = 0.5 + 0.01 / np.cos(tilt) - (x - 1.0) * np.tan(tilt)
+    np.testing.assert_allclose(tops_under(v2, f2, np.array([[x, 0.0]]), floor=-1.0), [expected], atol=1e-12)
+    assert tops_under(v2, f2, np.zeros((0, 2))).shape == (0,)
+    assert tops_under(np.zeros((0, 3)), np.zeros((0, 3), dtype=np.int64), np.array([[0.0, 0.0]]), floor=0.3)[0] == 0.3

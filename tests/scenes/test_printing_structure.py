@@ -98,33 +98,30 @@ def test_config_and_helpers_refuse_what_does_not_fit(tmp_path: Path) -> None:
         action_into(cfg, -0.75, 0.0, 0.2)
 
 
-#: a play that found the fault (random actions about a fixed centre, the scene's defaults): the last action prints
-#: a sliver (a candidate sunk mostly into the column under it, 22 % of it printed) whose 20 mm particles lay 31 mm
-#: from the column's, beyond the 30 mm links, so that it linked to nothing and fell 24 cm in one settle; three such
-#: falls took a structure 16 cm under the table (the health check's "the structure left the cell")
-SLIVER_SEED = 1057
-SLIVER_PLAY = [[1.0, 0.6549, 0.2329, -0.3778, 0.9223, 0.3931, -0.8233],
-               [0.7659, 0.6041, 0.41, -0.4154, 0.9042, -0.0202, -0.8007],
-               [1.0, 0.5519, 0.3227, -0.1711, 0.8165, 0.6173, -0.6087],
-               [0.9109, 0.4796, 0.252, 0.2138, 0.8494, 0.4279, -0.8685],
-               [0.7644, 0.7404, 0.2375, -0.2418, 0.7116, 0.1551, -0.9056],
-               [0.7236, 0.7215, 0.3076, 0.0271, 0.7649, 0.3107, -0.7873],
-               [1.0, 0.6624, 0.304, -0.2211, 0.634, 0.1356, -0.9096]]
-
-
 def test_a_sliver_printed_on_the_column_links_to_it_and_stays(tmp_path: Path) -> None:
-    s = make(tmp_path, material="ninjaflex", initial_blocks=(1, 3))
-    s.reset(ResetArgs(seed=SLIVER_SEED))
-    infos = [s.act(ActArgs(action=a)) for a in SLIVER_PLAY]
+    """A sliver (a candidate half sunk into the block's edge, 6 cm off its centre: 29 % of it printed) links to the
+    block and stays.
+    The fault it guards against: a sliver's 20 mm particles lay 31 mm from the column's, beyond the 30 mm links, so
+    that it linked to nothing and fell 24 cm in one settle (three such falls took a structure 16 cm under the table).
+    The play that found it no longer makes slivers with the structure action (its slivers came from a height
+    lookup that saw through a block under the arm, fixed; the nozzle itself may not enter the block), so the sliver
+    is placed here with a TCP height."""
+    s = make(tmp_path, material="ninjaflex", pose_height="table")
+    start = s.reset(ResetArgs(seed=5))
+    block = start["blocks"][0]
+    x, y = block["position"][:2]
+    top = block["position"][2] + block["size"][2] / 2
+    yaw, off, sunk = block["yaw"], 0.06, 0.5 * SIZE[2]
+    tcp = (x + off * math.cos(yaw), y + off * math.sin(yaw), top - sunk + SIZE[2] / 2)
+    info = s.act(ActArgs(action=action_at(s.cfg, *tcp, rotation=yaw)))
     st = s.structure
     links = [st.system.links(g.cluster) for g in st.segments]
-    s.close()
-    last = infos[-1]
-    assert last["printable"] and last["segment_count"] == 5
-    assert last["segment_volume"] < 0.3 * float(np.prod(SIZE))  # still the sliver this test is about
+    assert info["printable"] and info["segment_count"] == 1
+    assert info["segment_volume"] < 0.35 * float(np.prod(SIZE))  # a sliver, what this test is about
     assert all(n > 0 for n in links)
-    assert last["displacement_max"] < 0.01  # nothing fell
-    assert last["height_gain"] > 0.05 and s.check_health() is None
+    assert info["displacement_max"] < 0.01  # nothing fell
+    assert info["height_gain"] > 0.015 and s.check_health() is None
+    s.close()
 
 
 def test_the_heights_observation_shows_where_the_block_stands_and_what_was_printed(tmp_path: Path) -> None:
@@ -142,3 +139,24 @@ def test_the_heights_observation_shows_where_the_block_stands_and_what_was_print
     z1 = from_wire(info["observation"], encoder="heights16").reshape(16, 16)
     assert info["printable"]
     assert z1[cell] == pytest.approx(info["height_after"], abs=0.005) and z1[cell] > z0[cell] + 0.07
+
+
+def test_where_the_arm_stands_does_not_move_a_print(tmp_path: Path) -> None:
+    """The structure-relative height reads the state mesh, not rays in the physics world: with the arm at home its
+    upper arm hung over this block, the rays looked through it from below the link's box, started inside the block
+    and read the table (a TCP 4 cm too low); after a collision check had left the arm elsewhere they read the block.
+    The same action now gives the same pose wherever the arm stands (the dry run of a design built other segments
+    than its plan because of this)."""
+    s = make(tmp_path, initial_blocks=(1, 3))
+    s.reset(ResetArgs(seed=5))
+    a = np.clip(np.random.default_rng(2).uniform(-1, 1, size=7), -1, 1)
+    at_home = s.pcell.resolve(a)
+    assert at_home.joints is not None
+    zs = [at_home.position[2]]
+    rng = np.random.default_rng(0)
+    for q in [at_home.joints, *(at_home.joints + rng.normal(0, 0.3, 6) for _ in range(3))]:
+        s.pcell.cell.set_joints(q)
+        zs.append(s.pcell.resolve(a).position[2])
+    s.close()
+    assert len(set(zs)) == 1  # bit-equal
+    assert zs[0] > 0.08  # on the block (0.09 m) less the action's depth, not on the table
