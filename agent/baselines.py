@@ -116,7 +116,8 @@ class PrintOracle:
 
     def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:
         self.columns = [[float(b["position"][0]), float(b["position"][1]), float(b["position"][2] + b["size"][2] / 2),
-                         0] for b in info.get("blocks", [])]
+                         0, k] for k, b in enumerate(info.get("blocks", []))]
+        self.blocks = len(self.columns)
         self.current = None
 
     def act(self, obs: np.ndarray) -> np.ndarray:
@@ -147,6 +148,24 @@ class PrintOracle:
         col[3] += 1
         if col[3] >= len(ORACLE_YAWS):
             self.columns.remove(col)
+
+
+class BlockAimOracle(PrintOracle):
+    """:class:`PrintOracle` in the block-aimed action (the env's ``aim="block"``): the same columns, lowest first,
+    each print the choice of its column's block (the middle of its share of the first value) with no offset from
+    the top of the structure on it, then the oracle's depth, lean, yaw and rotation."""
+
+    def __init__(self, cfg: Any) -> None:
+        super().__init__(cfg)
+        self.blocks = 0
+        self.last_aimed = np.zeros(8, dtype=np.float32)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        a = super().act(obs)
+        if self.current is not None and self.blocks:
+            choice = (2.0 * int(self.current[4]) + 1.0) / self.blocks - 1.0
+            self.last_aimed = np.asarray([choice, 0.0, 0.0, *a[2:]], dtype=np.float32)
+        return self.last_aimed.copy()
 
 
 class StackOracle:
@@ -195,7 +214,9 @@ def oracle_for(case: Case, env: Any) -> Policy | None:
     base = env.unwrapped
     if case.name == "b":
         cfg = base.scene_cfg
-        return PrintOracle(cfg) if cfg.action_mode == "pose" and cfg.pose_height == "structure" else None
+        if not (cfg.action_mode == "pose" and cfg.pose_height == "structure"):
+            return None
+        return BlockAimOracle(cfg) if getattr(base, "aim", "field") == "block" else PrintOracle(cfg)
     config = getattr(base, "config", None) or {}
     relative = config.get("action_mode") == "pose" and config.get("pose_height") == "structure"
     return StackOracle() if relative and getattr(base, "observe", "") == "heights+tip" else None

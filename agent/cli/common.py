@@ -176,6 +176,10 @@ def env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_op
                    "(and the tallest stack's top: x, y over the field, height, blocks); case b: encoded (the scene "
                    "config's encoder of the state) or encoded+objects (and per initial block where it stands and the "
                    "top of the structure on it, and the tallest structure's top) (default: heights / encoded)")
+    g.add_argument("--aim", choices=printing_api.AIMS, default=None,
+                   help="case b with --action structure: what the action's x, y mean -- field (a point of the play "
+                   "field, the scene's) or block (8 values: the first chooses an initial block, the next two an offset "
+                   "from the top of the structure on it: an object-centric action) (default: field)")
     g.add_argument("--screenshots", action="store_true", help="save a screenshot after every action (off: the "
                    "images zip stays empty)")
     g.add_argument("--success-stack", type=int, default=None, metavar="BLOCKS",
@@ -257,6 +261,15 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
             raise UsageError(f"expected --observe {' or '.join(OBSERVE_OF[name])} for case {name}, got --observe "
                              f"{args.observe}")
         kwargs["observe"] = args.observe
+    if getattr(args, "aim", None):
+        if cases.case_of(env_id) is not cases.CASE_B:
+            raise UsageError(f"expected --aim with case b (the printing scene's initial blocks), got case "
+                             f"{cases.case_of(env_id).name}")
+        relative = config.get("action_mode") == "pose" and config.get("pose_height") == "structure"
+        if args.aim == "block" and not relative:
+            raise UsageError("expected --aim block with the structure-relative pose action, got another action: add "
+                             "--action structure")
+        kwargs["aim"] = args.aim
     if spec is None or spec.needs_manager:
         kwargs["manager_url"] = args.manager_url or default_manager_url()
         token = args.token or os.environ.get("DEEPBUILDER_TOKEN")

@@ -9,6 +9,12 @@
   objects (:func:`objects_vector`): per initial block where it stands and where the top of the structure on it
   is, and the top of the tallest structure on the field -- so that a policy can aim at a block without decoding
   the block's position from the height field or the SDF.
+* ``aim="block"`` (with the structure-relative pose action): an object-centric action of 8 values -- the first
+  chooses an initial block (its range split evenly over the blocks that stand, in the scene's order), the next two
+  an offset of up to :data:`AIM_REACH` (m) from the top of the structure on that block, the last five are the scene
+  action's depth, lean, yaw and rotation. The env turns it into the scene's 7 values (``info["scene_action"]``); a
+  constant action then prints on whichever block its choice falls on, so choosing *which* block (the lowest, one
+  still in reach) is what a policy must read the state for.
 * Reward: :func:`agent.rewards_printing.print_reward` (preset ``paper``; ``reward="original"`` for the authors'
   code's shaping, a mapping of :class:`~agent.rewards_printing.PrintRewardParams` fields over a preset such as
   ``{"proximity_when": "printable"}``, or any ``reward_fn``).
@@ -36,9 +42,33 @@ from simulation.worker.scenes.printing_spec import PrintingConfig
 logger = logging.getLogger(__name__)
 
 OBSERVATIONS = printing_api.OBSERVATIONS
+AIMS = printing_api.AIMS
 #: values per block slot in the objects, and those of the tallest structure's top
 BLOCK_VALUES = 6
 TALLEST_VALUES = 3
+#: aim "block": the largest offset (m) of the print from the top of the chosen block's structure, per axis (a
+#: segment's width: far enough to overhang the block's edge, not to reach a neighbour's)
+AIM_REACH = 0.09
+
+
+def aimed_action(a: np.ndarray, blocks: list[Any], block_tops: tuple[tuple[float, ...], ...],
+                 cfg: PrintingConfig) -> tuple[np.ndarray, int]:
+    """The scene's 7-value action ``(x, y, depth, lean x, lean y, yaw, rotation)`` and the chosen block's index for
+    a block-aimed action ``a : (8,)`` (``aim="block"``): ``a[0]`` picks block ``floor((a[0] + 1) / 2 * n)`` of the
+    ``n`` that stand, ``a[1:3]`` offset the print by up to :data:`AIM_REACH` from the top of the structure on it
+    (``block_tops``, m; the block's centre before the first reply), clipped to the field; ``a[3:]`` pass through.
+    With no block the offset is from the field's centre (index -1)."""
+    (fx, fy), (sx, sy) = cfg.field_center, cfg.field_size
+    out = np.empty(printing_api.ACTION_SIZE, dtype=np.float64)
+    k, tx, ty = -1, 0.0, 0.0
+    if blocks:
+        k = min(int((float(a[0]) + 1.0) / 2.0 * len(blocks)), len(blocks) - 1)
+        top = block_tops[k] if k < len(block_tops) else blocks[k]["position"]
+        tx, ty = (float(top[0]) - fx) / (sx / 2), (float(top[1]) - fy) / (sy / 2)
+    out[0] = np.clip(tx + float(a[1]) * AIM_REACH / (sx / 2), -1.0, 1.0)
+    out[1] = np.clip(ty + float(a[2]) * AIM_REACH / (sy / 2), -1.0, 1.0)
+    out[2:] = a[3:]
+    return out, k
 
 
 def objects_vector(blocks: list[Any], block_tops: tuple[tuple[float, ...], ...], tallest_top: tuple[float, ...],
@@ -100,12 +130,20 @@ class PrintingEnv(BlockStackingEnv):
         retry_pause_s: float = 1.0,
         session_dir: str | Path | None = None,
         observe: str = "encoded",
+        aim: str = "field",
     ) -> None:
         if observe not in OBSERVATIONS:
             raise ValueError(f"expected observe one of {list(OBSERVATIONS)}, got {observe!r}")
+        if aim not in AIMS:
+            raise ValueError(f"expected aim one of {list(AIMS)}, got {aim!r}")
         cfg = dict(config or {})
         cfg.setdefault("encoder", "cp4")
         self.scene_cfg = PrintingConfig(**cfg)  # the scene's defaults (field, volume); refuses a bad config early
+        if aim == "block" and not (self.scene_cfg.action_mode == "pose" and self.scene_cfg.pose_height == "structure"):
+            raise ValueError(f"expected the structure-relative pose action for aim 'block' (action_mode pose, "
+                             f"pose_height structure; --action structure), got {self.scene_cfg.action_mode} with "
+                             f"{self.scene_cfg.pose_height}")
+        self.aim = aim
         positions = self.scene_cfg.block_positions
         # as many slots as blocks may stand: a policy trained on 1-3 drawn blocks reads a sweep's placed one
         self.slots = max(self.scene_cfg.initial_blocks[1], len(positions or ()))
@@ -122,7 +160,8 @@ class PrintingEnv(BlockStackingEnv):
         self.n_encoded = observation_size(str(cfg["encoder"]), shape)
         n = self.n_encoded + (self.slots * BLOCK_VALUES + TALLEST_VALUES if observe == "encoded+objects" else 0)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(printing_api.ACTION_SIZE,), dtype=np.float32)
+        self.action_size = printing_api.ACTION_SIZE + (1 if aim == "block" else 0)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.action_size,), dtype=np.float32)
         self._obs = np.zeros(n, dtype=np.float32)
 
     def _observe_values(self, values: np.ndarray) -> np.ndarray:
@@ -151,10 +190,13 @@ class PrintingEnv(BlockStackingEnv):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (printing_api.ACTION_SIZE,):
-            raise InvalidAction(f"expected {printing_api.ACTION_SIZE} action values, got shape {np.shape(action)}")
+        if a.shape != (self.action_size,):
+            raise InvalidAction(f"expected {self.action_size} action values, got shape {np.shape(action)}")
         if not np.all(np.isfinite(a)):
             raise InvalidAction(f"expected finite action values, got {a.tolist()}")
+        aimed: int | None = None
+        if self.aim == "block":
+            a, aimed = aimed_action(np.clip(a, -1.0, 1.0), self._blocks, self._block_tops, self.scene_cfg)
         self._drops += 1
         content, abandoned, rtt = self._call_step(printing_api.STEP_COMMAND,
                                                   {printing_api.ACTION_ARG: a.tolist()}, "actions")
@@ -174,6 +216,8 @@ class PrintingEnv(BlockStackingEnv):
         info = step.as_info()
         info["reward_terms"] = terms.as_dict()
         info["instance_restarted"] = False
+        if aimed is not None:
+            info["scene_action"], info["aimed_block"] = a.tolist(), aimed
         truncated = self._drops >= self.max_drops
         if truncated:
             info["play"] = dict(

@@ -45,6 +45,9 @@ SCREENSHOT_CONFIG_KEY = "screenshots"
 #: the env's ``observe`` choices: the scene's encoding (its ``encoder``), or it and the objects
 #: (:func:`agent.envs.printing.objects_vector`)
 OBSERVATIONS = ("encoded", "encoded+objects")
+#: what the action's x, y mean (the env's ``aim``): "field" -- a point of the play field (the scene's action);
+#: "block" -- a chosen initial block and an offset from the top of the structure on it (one value more)
+AIMS = ("field", "block")
 
 #: PrintStepInfo field -> key in the scene's reply
 FIELDS: dict[str, str] = {

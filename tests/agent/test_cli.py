@@ -179,6 +179,19 @@ def test_success_stack_reaches_case_a_only() -> None:
         env_kwargs(parser.parse_args(["train", "--local", "--case", "b", "--success-stack", "11"]))
 
 
+def test_aim_reaches_case_b_with_the_structure_action_only() -> None:
+    from agent.cli.common import env_kwargs
+
+    parser = build_parser()
+    kw = env_kwargs(parser.parse_args(["train", "--local", "--case", "b", "--action", "structure", "--aim", "block"]))
+    assert kw["aim"] == "block" and kw["config"]["pose_height"] == "structure"
+    assert "aim" not in env_kwargs(parser.parse_args(["train", "--local", "--case", "b"]))
+    with pytest.raises(SystemExit, match="expected --aim with case b"):
+        env_kwargs(parser.parse_args(["train", "--local", "--aim", "block"]))
+    with pytest.raises(SystemExit, match="add --action structure"):
+        env_kwargs(parser.parse_args(["train", "--local", "--case", "b", "--aim", "block"]))
+
+
 def test_the_parser_loads_no_simulation() -> None:
     """Building the parser (every command, ``--help``) imports neither pybullet nor the execution stack: the
     backend names are a list beside the backends, kept equal to them here."""
