@@ -30,9 +30,10 @@ def test_the_example_brief_becomes_a_checked_program(tmp_path: Path, capsys: pyt
     assert (out / "structure.png").read_bytes()[:4] == b"\x89PNG"
     assert (out / "structure.glb").read_bytes()[:4] == b"glTF" and (out / "structure.3dm").stat().st_size > 100
     ex = plan["execute"]
-    # the dry run acts after the executor's own P1/P2 calls, and the printing scene's first act then printed where
-    # the design's had no tool path (a call-order dependence of the scene, reported in issue 35): at least as many
-    assert ex["exit_code"] == 0 and ex["segments"] >= plan["segments_printed"]
+    # the dry run acts after the executor's own P1/P2 calls; they leave the arm elsewhere than the design's acts
+    # did, and the print height once read the arm as structure (a dry run built 4 segments where the plan had 3):
+    # the same structure now
+    assert ex["exit_code"] == 0 and ex["segments"] == ex["planned_segments"] == plan["segments_printed"]
     assert len(ex["statuses"]) == len(plan["actions"])
     from agent.briefs.program import ProgramPolicy
     from agent.evaluate import load_policy
