@@ -175,7 +175,8 @@ def env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_op
                    help="what the agent sees -- case a: heights (the paper's 12 x 12 height field) or heights+tip "
                    "(and the tallest stack's top: x, y over the field, height, blocks); case b: encoded (the scene "
                    "config's encoder of the state) or encoded+objects (and per initial block where it stands and the "
-                   "top of the structure on it, and the tallest structure's top) (default: heights / encoded)")
+                   "top of the structure on it, and the tallest structure's top) or encoded+objects+last (and what "
+                   "the last action did: printed, collided, its values) (default: heights / encoded)")
     g.add_argument("--aim", choices=printing_api.AIMS, default=None,
                    help="case b with --action structure: what the action's x, y mean -- field (a point of the play "
                    "field, the scene's) or block (8 values: the first chooses an initial block, the next two an offset "

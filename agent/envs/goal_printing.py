@@ -31,7 +31,7 @@ from agent import briefs as briefs_mod
 from agent.briefs import checks
 from agent.briefs.models import AnyBrief, Goal
 from agent.envs.backends import Backend
-from agent.envs.printing import PrintingEnv, objects_vector
+from agent.envs.printing import PrintingEnv
 from agent.errors import WorkerFault
 from agent.rewards_printing import PrintRewardFn
 
@@ -118,9 +118,9 @@ class PrintingGoalEnv(PrintingEnv):
         if raw.shape == self._raw.shape:
             self._raw = (raw / float(self.scene_cfg.volume_height)).astype(np.float32)
         obs = np.asarray(values, dtype=np.float64).reshape(-1)
-        if obs.shape == (self.n_encoded,) and self.observe == "encoded+objects":
-            obs = np.concatenate([obs, objects_vector(self._blocks, self._block_tops, self._tallest_top,
-                                                      self.scene_cfg, self.slots)])
+        if obs.shape == (self.n_encoded,):
+            self._encoded = obs
+            obs = np.concatenate([obs, self._extras()])
         if obs.shape != self._inner.shape:
             raise WorkerFault(f"expected an observation of {self._inner.shape} values, got {obs.shape}")
         if self.obs_noise_std > 0:

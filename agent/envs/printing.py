@@ -8,7 +8,10 @@
   encoder (:func:`observation_size`). ``observe="encoded+objects"`` appends what the paper's sensing gives as
   objects (:func:`objects_vector`): per initial block where it stands and where the top of the structure on it
   is, and the top of the tallest structure on the field -- so that a policy can aim at a block without decoding
-  the block's position from the height field or the SDF.
+  the block's position from the height field or the SDF. ``observe="encoded+objects+last"`` appends, after the
+  objects, what the last action did: printed (1/0), collided (1/0) and its values (the agent's, clipped; all 0
+  after a reset) -- an attempt that prints nothing leaves the structure as it was, so without it a deterministic
+  policy sees the same state again and repeats the failed action to the end of the play.
 * ``aim="block"`` (with the structure-relative pose action): an object-centric action of 8 values -- the first
   chooses an initial block (its range split evenly over the blocks that stand, in the scene's order), the next two
   an offset of up to :data:`AIM_REACH` (m) from the top of the structure on that block, the last five are the scene
@@ -150,6 +153,7 @@ class PrintingEnv(BlockStackingEnv):
         self._blocks: list[Any] = []
         self._block_tops: tuple[tuple[float, ...], ...] = ()
         self._tallest_top: tuple[float, ...] = ()
+        self._encoded: np.ndarray | None = None  # the scene's last encoded state (the observation without extras)
         super().__init__(backend=backend, manager_url=manager_url, session=session, token=token, config=cfg,
                          max_drops=max_actions, obs_noise_std=obs_noise_std, timeout_s=timeout_s,
                          reset_retries=reset_retries, retry_pause_s=retry_pause_s, session_dir=session_dir,
@@ -158,17 +162,28 @@ class PrintingEnv(BlockStackingEnv):
         self.print_reward_fn: PrintRewardFn = reward_fn or make_print_reward_fn(reward)
         shape = tuple(cfg.get("sdf_shape", (64, 64, 64)))
         self.n_encoded = observation_size(str(cfg["encoder"]), shape)
-        n = self.n_encoded + (self.slots * BLOCK_VALUES + TALLEST_VALUES if observe == "encoded+objects" else 0)
-        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
         self.action_size = printing_api.ACTION_SIZE + (1 if aim == "block" else 0)
+        self._last = np.zeros(2 + self.action_size, dtype=np.float32)
+        n = self.n_encoded + len(self._extras())
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(self.action_size,), dtype=np.float32)
         self._obs = np.zeros(n, dtype=np.float32)
 
+    def _extras(self) -> np.ndarray:
+        """What ``observe`` appends to the encoded state: the objects, and the last action's outcome."""
+        parts = []
+        if self.observe.startswith("encoded+objects"):
+            parts.append(objects_vector(self._blocks, self._block_tops, self._tallest_top, self.scene_cfg,
+                                        self.slots))
+        if self.observe.endswith("+last"):
+            parts.append(self._last)
+        return np.concatenate(parts) if parts else np.zeros(0, dtype=np.float32)
+
     def _observe_values(self, values: np.ndarray) -> np.ndarray:
         obs = np.asarray(values, dtype=np.float64).reshape(-1)
-        if obs.shape == (self.n_encoded,) and self.observe == "encoded+objects":
-            obs = np.concatenate([obs, objects_vector(self._blocks, self._block_tops, self._tallest_top,
-                                                      self.scene_cfg, self.slots)])
+        if obs.shape == (self.n_encoded,):
+            self._encoded = obs
+            obs = np.concatenate([obs, self._extras()])
         if obs.shape != self.observation_space.shape:
             raise WorkerFault(f"expected an observation of {self.observation_space.shape} values, got {obs.shape}")
         if self.obs_noise_std > 0:
@@ -181,6 +196,7 @@ class PrintingEnv(BlockStackingEnv):
         content = self._reset_scene(scene_seed)
         start = printing_api.parse_reset(content)
         self._drops = 0
+        self._last = np.zeros_like(self._last)
         self._blocks, self._block_tops, self._tallest_top = list(start.blocks), start.block_tops, start.tallest_top
         self._play = {"return": 0.0, "collisions": 0, "printed": 0, "max_height": start.height,
                       "start_height": start.height, "start_covered_area": start.covered_area,
@@ -195,6 +211,7 @@ class PrintingEnv(BlockStackingEnv):
         if not np.all(np.isfinite(a)):
             raise InvalidAction(f"expected finite action values, got {a.tolist()}")
         aimed: int | None = None
+        given = np.clip(a, -1.0, 1.0).astype(np.float32)
         if self.aim == "block":
             a, aimed = aimed_action(np.clip(a, -1.0, 1.0), self._blocks, self._block_tops, self.scene_cfg)
         self._drops += 1
@@ -207,8 +224,12 @@ class PrintingEnv(BlockStackingEnv):
         terms = self.print_reward_fn(step)
         if step.block_tops:
             self._block_tops, self._tallest_top = step.block_tops, step.tallest_top
+        self._last = np.concatenate([[float(step.printable and not step.toolpath_failed), float(step.collided)],
+                                     given]).astype(np.float32)
         if len(step.observation):
             self._obs = self._observe_values(step.observation)
+        elif self.observe.endswith("+last") and self._encoded is not None:
+            self._obs = self._observe_values(self._encoded)
         self._play["return"] += terms.total
         self._play["collisions"] += int(step.collided)
         self._play["printed"] += int(step.printable and not step.toolpath_failed)

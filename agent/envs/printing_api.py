@@ -44,7 +44,7 @@ SEED_ARG = "seed"
 SCREENSHOT_CONFIG_KEY = "screenshots"
 #: the env's ``observe`` choices: the scene's encoding (its ``encoder``), or it and the objects
 #: (:func:`agent.envs.printing.objects_vector`)
-OBSERVATIONS = ("encoded", "encoded+objects")
+OBSERVATIONS = ("encoded", "encoded+objects", "encoded+objects+last")
 #: what the action's x, y mean (the env's ``aim``): "field" -- a point of the play field (the scene's action);
 #: "block" -- a chosen initial block and an offset from the top of the structure on it (one value more)
 AIMS = ("field", "block")

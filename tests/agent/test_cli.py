@@ -164,7 +164,8 @@ def test_observe_option_reaches_the_env_kwargs() -> None:
     assert "observe" not in env_kwargs(parser.parse_args(["train", "--local"]))
     b = env_kwargs(parser.parse_args(["train", "--local", "--case", "b", "--observe", "encoded+objects"]))
     assert b["observe"] == "encoded+objects"
-    with pytest.raises(SystemExit, match="expected --observe encoded or encoded\\+objects for case b"):
+    with pytest.raises(SystemExit, match="expected --observe encoded or encoded\\+objects or encoded\\+objects\\+last "
+                       "for case b"):
         env_kwargs(parser.parse_args(["train", "--local", "--case", "b", "--observe", "heights"]))
     with pytest.raises(SystemExit, match="for case a, got --observe encoded"):
         env_kwargs(parser.parse_args(["train", "--local", "--observe", "encoded"]))

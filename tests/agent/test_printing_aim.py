@@ -76,3 +76,26 @@ def test_the_block_aimed_oracle_builds_what_the_field_oracle_builds(tmp_path: Pa
     assert 0 < c["final_segments_on_structure"] < a["final_segments_on_structure"]
     aimed.close()
     field.close()
+
+
+def test_the_last_outcome_shows_in_the_observation(tmp_path: Path) -> None:
+    """``observe="encoded+objects+last"``: after an action the observation ends with printed, collided and the
+    action's values, so that a failed attempt (the structure as it was) is no longer the state before it."""
+    env = gym.make("deepbuilder/PrintingLocal-v0", config=NO_SEED, observe="encoded+objects+last", aim="block",
+                   reward={"proximity_when": "printable"}, obs_noise_std=0.0, session_dir=str(tmp_path / "s"))
+    plain = gym.make("deepbuilder/PrintingLocal-v0", config=NO_SEED, observe="encoded+objects", aim="block",
+                     obs_noise_std=0.0, session_dir=str(tmp_path / "p"))
+    assert env.observation_space.shape[0] == plain.observation_space.shape[0] + 2 + 8
+    obs, _ = env.reset(seed=100001)
+    assert np.all(obs[-10:] == 0.0)
+    miss = np.array([-1.0, 1.0, 1.0, -1.0, 0, 0, 0, 0], dtype=np.float32)  # 9 cm off the block: no support there
+    after, _, _, _, info = env.step(miss)
+    assert not info["printable"]
+    assert after[-10] == 0.0 and after[-9] == float(info["collision"] not in ("none", None))
+    assert after[-8:] == pytest.approx(miss)
+    assert not np.array_equal(after, obs)  # the scene's state is unchanged, the observation is not
+    hit = np.array([-1.0, 0, 0, -0.5, 0, 0, 0, 0], dtype=np.float32)
+    printed, _, _, _, info = env.step(hit)
+    assert info["printable"] and printed[-10] == 1.0 and printed[-9] == 0.0
+    env.close()
+    plain.close()
