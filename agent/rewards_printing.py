@@ -70,11 +70,13 @@ analysis of the structure after the print (the scene's ``fe_analysis``, :mod:`ge
 the shape-matching displacement: ``f_def = 1 - min(max(u_max / u_limit, utilisation), 1)`` with ``u_max`` the
 largest displacement of the structure under its own weight (m), ``utilisation`` its largest von Mises stress over
 the material's strength and ``u_limit = max(fe_displacement_limit, fe_displacement_per_height * h)`` the
-deflection limit, ``h`` the structure's height after the print (``height_after``): h / 100 with a 2 mm floor, a
+deflection limit, ``h`` the structure's height after the print (``height_after``): h / 50 with a 2 mm floor, a
 limit that grows with the structure like a serviceability limit (span / 250 for steel and concrete; a soft
-filament such as NinjaFlex, E about 12 MPa, gets the looser h / 100). A structure at its deflection limit or its
-strength earns no structure credit. A fixed 2 mm limit (``fe_displacement_per_height: 0``) paid nothing for any
-NinjaFlex column of 0.7-0.9 m (they deflect 6-14 mm; bench/RESULTS.md, issue 31's pilot). The PBD model is not
+filament such as NinjaFlex, E about 12 MPa, gets a looser one). A structure at its deflection limit or its
+strength earns no structure credit. Chosen by measurement (bench/RESULTS.md, "The FE reward beside the print-gated
+one", 5 seeds x 200 plays): a fixed 2 mm limit paid nothing for any NinjaFlex column of 0.7-0.9 m (they deflect
+6-14 mm); h / 100 cost 18 % of the tallest structure's height against the print-gated reward; h / 50 builds as tall
+(1.05 of it) with less than half its median deflection. The PBD model is not
 a structural measure: a 9 cm NinjaFlex cantilever sags 3-4 mm in it at any overhang (beam theory: 26 um at 9 cm,
 7.7 mm at 45 cm), so its displacement measured attachment, not structure.
 
@@ -195,7 +197,7 @@ PAPER = PrintRewardParams()
 ORIGINAL = PrintRewardParams(preset="original")
 #: the structure term on the FE analysis (issue 31), proximity only with a print (the print-gated reward it is
 #: compared with is ``{"proximity_when": "printable"}``: the same but for the deformation factor)
-FE = PrintRewardParams(proximity_when="printable", deformation="fe", fe_displacement_per_height=0.01)
+FE = PrintRewardParams(proximity_when="printable", deformation="fe", fe_displacement_per_height=0.02)
 PRESETS: dict[str, PrintRewardParams] = {"paper": PAPER, "original": ORIGINAL, "fe": FE}
 
 

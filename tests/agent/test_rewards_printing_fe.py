@@ -90,14 +90,16 @@ def test_bad_params() -> None:
 
 
 def test_the_deflection_limit_grows_with_the_structure() -> None:
-    """The fe preset's limit is h / 100 with a 2 mm floor: a 0.8 m NinjaFlex column that deflects 6 mm (the pilot's
-    print-gated structures) keeps a quarter of its structure credit, one that deflects 12 mm (the fe arm's) none;
-    a low structure keeps the 2 mm floor; a fixed limit (per-height 0) pays neither column anything."""
-    assert fe_limit(fe_printed(0.0, 0.0, height_after=0.8)) == pytest.approx(0.008)
+    """The fe preset's limit is h / 50 with a 2 mm floor: a 0.8 m NinjaFlex column that deflects 6 mm (the pilot's
+    print-gated structures) keeps 5/8 of its structure credit, one that deflects 12 mm (the pilot's fe arm) a
+    quarter, one at 16 mm none; a low structure keeps the 2 mm floor; a fixed limit (per-height 0) pays neither
+    column anything."""
+    assert fe_limit(fe_printed(0.0, 0.0, height_after=0.8)) == pytest.approx(0.016)
     assert fe_limit(fe_printed(0.0, 0.0, height_after=0.05)) == pytest.approx(0.002)
     assert fe_limit(fe_printed(0.0, 0.0, height_after=math.nan)) == pytest.approx(0.002)
-    assert fe_factor(fe_printed(0.006, 0.01, height_after=0.8)) == pytest.approx(0.25)
-    assert fe_factor(fe_printed(0.012, 0.01, height_after=0.8)) == 0.0
+    assert fe_factor(fe_printed(0.006, 0.01, height_after=0.8)) == pytest.approx(0.625)
+    assert fe_factor(fe_printed(0.012, 0.01, height_after=0.8)) == pytest.approx(0.25)
+    assert fe_factor(fe_printed(0.016, 0.01, height_after=0.8)) == 0.0
     fixed = PrintRewardParams(proximity_when="printable", deformation="fe")
     assert fe_factor(fe_printed(0.006, 0.01, height_after=0.8), fixed) == 0.0
     # the same deflection on a lower structure is further over its limit
