@@ -94,6 +94,8 @@ class ReproduceConfig:
     select_episodes: int = 0
     #: Adam's learning rate of every network (None: the case's, 3e-4)
     learning_rate: float | None = None
+    #: SAC / TQC / CrossQ gradient steps per action, the replay ratio (None: the case's, 1)
+    sac_gradient_steps_per_action: float | None = None
     #: search the best constant action (the cross-entropy method on training seeds 0, 1) as a baseline
     best_constant: bool = False
 
@@ -285,7 +287,8 @@ def train_one(cfg: ReproduceConfig, algo: str, seed: int) -> str:
                      env_kwargs=_env_kwargs(cfg, f"{algo}-s{seed}"), plays=cfg.plays, seed=seed,
                      session=f"{algo}-s{seed}", buffer=str(buffer_path(cfg, seed)), progress_bar=False,
                      sac_ent_coef=cfg.sac_ent_coef, learning_rate=cfg.learning_rate,
-                     sac_target_entropy_per_dim=cfg.sac_target_entropy_per_dim)
+                     sac_target_entropy_per_dim=cfg.sac_target_entropy_per_dim,
+                     sac_gradient_steps_per_action=cfg.sac_gradient_steps_per_action)
     if start < cfg.plays:
         if start == 0 and (0 not in done or (cfg.select_episodes > 0 and 0 not in read_evals(rd / "select.csv"))):
             # the learner before any update: what the pre-collected plays alone give (the curve's first point)

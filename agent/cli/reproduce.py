@@ -25,6 +25,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise SystemExit(f"expected --config to be a JSON object, got {args.config!r}")
     if args.select_episodes < 0 or (args.lr is not None and not args.lr > 0):
         raise SystemExit(f"expected --select-episodes >= 0 and --lr > 0, got {args.select_episodes} and {args.lr}")
+    utd = args.gradient_steps_per_action
+    if utd is not None and not 0 < utd <= 20:
+        raise SystemExit(f"expected --gradient-steps-per-action in (0, 20], got {utd}")
     cfg = ReproduceConfig(
         out=args.out or f"runs/reproduce-{args.case}", seeds=args.seeds, first_seed=args.first_seed,
         algos=list(args.algos), backend=args.backend, plays=args.plays,
@@ -32,7 +35,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         eval_every=args.eval_every, eval_episodes=args.eval_episodes, random_episodes=args.random_episodes,
         env_id=args.env,
         env_kwargs=reachable(env_kwargs(args)) if args.env != case.local_env or config or args.reward or args.action
-        or args.observe or args.success_stack is not None else {},
+        or args.observe or args.aim or args.success_stack is not None else {},
         jobs=args.jobs,
         buffer_per_seed=args.buffer_per_seed,
         sac_ent_coef=args.ent_coef,
@@ -40,6 +43,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         select_episodes=args.select_episodes,
         best_constant=args.best_constant,
         learning_rate=args.lr,
+        sac_gradient_steps_per_action=utd,
     )
     report = write_report(cfg) if args.report_only else reproduce(cfg, progress=not args.no_progress)
     print(Path(cfg.out) / "report.md")
@@ -109,6 +113,9 @@ def add_parser(sub: Any) -> None:
                    "score (0: none)")
     r.add_argument("--lr", type=float, default=None, help="Adam learning rate of every network (default: the case's, "
                    "3e-4)")
+    r.add_argument("--gradient-steps-per-action", type=float, default=None, metavar="RATIO",
+                   help="SAC/TQC/CrossQ gradient steps per action, the replay ratio (default: the case's, 1; lower, "
+                   "e.g. 0.25, updates the critic less often on the same data)")
     r.add_argument("--best-constant", action="store_true",
                    help="add the best constant action as a baseline: the cross-entropy method over constant actions "
                    "on training seeds 0, 1 (4 rounds of 10), scored on the held-out seeds (the scripted oracle, "

@@ -171,6 +171,16 @@ def test_schedule_of_case_b() -> None:
     assert _schedule(TrainConfig(algo="sac", env_id=b)) == (600, 600)
     assert _schedule(TrainConfig(algo="td3", env_id=b)) == (600, 600)
     assert _schedule(TrainConfig(algo="sac", env_id=b, n_envs=2)) == (300, 600)
+    # reproduce --gradient-steps-per-action: the replay ratio, a quarter of the gradient steps on the same data
+    assert _schedule(TrainConfig(algo="sac", env_id=b, sac_gradient_steps_per_action=0.25)) == (600, 150)
+
+
+def test_reproduce_takes_the_replay_ratio_and_refuses_a_bad_one(tmp_path: Path) -> None:
+    from agent.cli.main import main
+
+    with pytest.raises(SystemExit, match=r"expected --gradient-steps-per-action in \(0, 20\], got 0.0"):
+        main(["reproduce", "case-b", "--local", "--gradient-steps-per-action", "0", "--out", str(tmp_path / "r")])
+    assert not (tmp_path / "r").exists()
 
 
 def test_run_json_keeps_the_resolved_settings_and_old_ones_load(tmp_path: Path) -> None:
