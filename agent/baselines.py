@@ -113,6 +113,7 @@ class PrintOracle:
         self.columns: list[list[float]] = []
         self.current: list[float] | None = None
         self.last = np.zeros(7, dtype=np.float32)
+        self.blocks = 0  # the blocks of the start (a column each, its index the fifth value)
 
     def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:
         self.columns = [[float(b["position"][0]), float(b["position"][1]), float(b["position"][2] + b["size"][2] / 2),
@@ -157,7 +158,6 @@ class BlockAimOracle(PrintOracle):
 
     def __init__(self, cfg: Any) -> None:
         super().__init__(cfg)
-        self.blocks = 0
         self.last_aimed = np.zeros(8, dtype=np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:

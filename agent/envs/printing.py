@@ -211,9 +211,9 @@ class PrintingEnv(BlockStackingEnv):
         if not np.all(np.isfinite(a)):
             raise InvalidAction(f"expected finite action values, got {a.tolist()}")
         aimed: int | None = None
-        given = np.clip(a, -1.0, 1.0).astype(np.float32)
+        clipped = np.clip(a, -1.0, 1.0)
         if self.aim == "block":
-            a, aimed = aimed_action(np.clip(a, -1.0, 1.0), self._blocks, self._block_tops, self.scene_cfg)
+            a, aimed = aimed_action(clipped, self._blocks, self._block_tops, self.scene_cfg)
         self._drops += 1
         content, abandoned, rtt = self._call_step(printing_api.STEP_COMMAND,
                                                   {printing_api.ACTION_ARG: a.tolist()}, "actions")
@@ -224,15 +224,15 @@ class PrintingEnv(BlockStackingEnv):
         terms = self.print_reward_fn(step)
         if step.block_tops:
             self._block_tops, self._tallest_top = step.block_tops, step.tallest_top
-        self._last = np.concatenate([[float(step.printable and not step.toolpath_failed), float(step.collided)],
-                                     given]).astype(np.float32)
+        printed = bool(step.printable and not step.toolpath_failed)
+        self._last = np.concatenate([[float(printed), float(step.collided)], clipped]).astype(np.float32)
         if len(step.observation):
             self._obs = self._observe_values(step.observation)
         elif self.observe.endswith("+last") and self._encoded is not None:
             self._obs = self._observe_values(self._encoded)
         self._play["return"] += terms.total
         self._play["collisions"] += int(step.collided)
-        self._play["printed"] += int(step.printable and not step.toolpath_failed)
+        self._play["printed"] += int(printed)
         self._play["max_height"] = max(self._play["max_height"], step.height_after)
         info = step.as_info()
         info["reward_terms"] = terms.as_dict()

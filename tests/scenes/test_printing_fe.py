@@ -56,15 +56,21 @@ def test_fe_spacing_is_checked() -> None:
         PrintingConfig(fe_spacing=0.001)
 
 
-def test_export_coloured_by_the_fe(tmp_path: Path) -> None:
-    import numpy as np
-    import trimesh
-
+def two_segments(tmp_path: Path) -> PrintingScene:
+    """A scene after two prints on the first block of seed 3, the second 7 cm off it (an overhang)."""
     s = make(tmp_path)
     r = s.reset(ResetArgs(seed=3))
     x, y, _ = r["blocks"][0]["position"]
     s.act(ActArgs(action=action_into(s.cfg, x, y, 0.01)))
     s.act(ActArgs(action=action_into(s.cfg, x + 0.07, y, 0.01)))
+    return s
+
+
+def test_export_coloured_by_the_fe(tmp_path: Path) -> None:
+    import numpy as np
+    import trimesh
+
+    s = two_segments(tmp_path)
     from simulation.worker.scenes.printing_spec import ExportArgs
 
     out = s.export(ExportArgs(format="glb", colour_by="displacement"))
@@ -82,11 +88,7 @@ def test_a_screenshot_coloured_by_the_fe_has_its_colour_bar(tmp_path: Path) -> N
     from geometry_service.lib.colours import STOPS
     from simulation.worker.scenes.printing_spec import ScreenshotArgs
 
-    s = make(tmp_path)
-    r = s.reset(ResetArgs(seed=3))
-    x, y, _ = r["blocks"][0]["position"]
-    s.act(ActArgs(action=action_into(s.cfg, x, y, 0.01)))
-    s.act(ActArgs(action=action_into(s.cfg, x + 0.07, y, 0.01)))
+    s = two_segments(tmp_path)
     plain = np.asarray(Image.open(tmp_path / s.screenshot(ScreenshotArgs(width=200, height=160))["file"]))
     shot = np.asarray(Image.open(tmp_path / s.screenshot(ScreenshotArgs(width=200, height=160,
                                                                           colour_by="von_mises"))["file"]))
