@@ -465,9 +465,10 @@ def reproduce(cfg: ReproduceConfig, progress: bool = True) -> dict[str, Any]:
 
 
 def _check_config(out: Path, cfg: ReproduceConfig) -> None:
-    """A folder belongs to one plan: continuing it with other settings would mix two experiments. More seeds are
-    the one change allowed (the same runs, and more of them beside): the plan is extended. A plan written before a
-    setting existed continues with that setting at its default."""
+    """A folder belongs to one plan: continuing it with other settings would mix two experiments. More seeds and
+    more plays are the changes allowed (the same runs, more of them beside, or each trained on from its checkpoint:
+    its first plays stay as they were): the plan is extended. A plan written before a setting existed continues
+    with that setting at its default."""
     path = out / "reproduce.json"
     mine = {k: v for k, v in without_secrets(asdict(cfg)).items() if k not in ("jobs", "out")}
     if path.exists():
@@ -475,10 +476,12 @@ def _check_config(out: Path, cfg: ReproduceConfig) -> None:
         saved = {**asdict(ReproduceConfig()), **json.loads(path.read_text())}
         theirs = {k: v for k, v in saved.items() if k not in ("jobs", "out")}
         diff = {k: (theirs.get(k), mine.get(k)) for k in set(theirs) | set(mine) if theirs.get(k) != mine.get(k)}
-        if set(diff) == {"seeds"} and int(cfg.seeds) > int(theirs["seeds"]):
-            logger.info("%s: the plan grows from %s to %d seeds", path, theirs["seeds"], cfg.seeds)
+        growing = set(diff) <= {"seeds", "plays"} and all(int(mine[k]) > int(theirs[k]) for k in diff)
+        if diff and growing:
+            logger.info("%s: the plan grows: %s", path, ", ".join(f"{k} {theirs[k]} -> {mine[k]}" for k in diff))
         elif diff:
-            hint = " (more seeds may be added to a plan; fewer may not)" if "seeds" in diff else ""
+            hint = (" (more seeds or plays may be added to a plan; fewer may not)"
+                    if set(diff) & {"seeds", "plays"} else "")
             raise ValueError(f"expected the settings of {path} to continue it, got other values: {diff}{hint}")
         else:
             return

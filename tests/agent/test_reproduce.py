@@ -165,7 +165,25 @@ def test_a_plan_grows_by_seeds_but_no_other_way(tmp_path: Path) -> None:
     assert report["algos"]["sac"]["seeds_done"] == [0, 1]
     assert (run_dir(cfg, "sac", 0) / "plays.csv").read_bytes() == first  # seed 0 not trained again
     assert json.loads((tmp_path / "reproduce.json").read_text())["seeds"] == 2
-    with pytest.raises(ValueError, match="more seeds may be added"):
+    with pytest.raises(ValueError, match="more seeds or plays may be added"):
+        reproduce(cfg, progress=False)
+
+
+def test_a_plan_grows_by_plays_each_run_trained_on_from_its_checkpoint(tmp_path: Path) -> None:
+    """More plays extend a plan: each run resumes from its checkpoint (its first plays and evaluations stay as they
+    were) and is evaluated at the new end; fewer plays are refused."""
+    cfg = ReproduceConfig(out=str(tmp_path), seeds=1, algos=["sac"], plays=1, precollect_plays=1, eval_every=1,
+                          eval_episodes=1, random_episodes=1, jobs=1)
+    reproduce(cfg, progress=False)
+    rd = run_dir(cfg, "sac", 0)
+    first_play = (rd / "plays.csv").read_text().splitlines()[:2]
+    report = reproduce(ReproduceConfig(**{**cfg.__dict__, "plays": 2}), progress=False)
+    assert report["algos"]["sac"]["seeds_done"] == [0]
+    assert (rd / "plays.csv").read_text().splitlines()[:2] == first_play  # play 1 not trained again
+    assert [int(r["play"]) for r in csv.DictReader((rd / "plays.csv").open())] == [1, 2]
+    assert sorted(read_evals(rd / "evals.csv")) == [0, 1, 2]
+    assert json.loads((tmp_path / "reproduce.json").read_text())["plays"] == 2
+    with pytest.raises(ValueError, match="fewer may not"):
         reproduce(cfg, progress=False)
 
 
