@@ -88,6 +88,8 @@ Gaming and bad values
   -> that factor is 0; a non-finite mean displacement -> deformation factor 0 (no structure credit). A negative
   distance (TCP inside the mesh) counts as ``prox_d_min``; a negative displacement as 0. A segment size that is
   missing or not positive gives no structure ratio.
+* ``field_only``: a print pays for the share of it inside the play field (``segment_outside_share`` from the scene);
+  a share below 0 counts as 0, above 1 as 1, a non-finite one as all outside.
 * :class:`PrintRewardParams` refuses constants whose best total exceeds 1 or that are negative or non-finite; the
   total is additionally clipped to [0, 1] (rounding), so it is always finite and within [0, 1].
 
@@ -145,6 +147,12 @@ class PrintRewardParams:
     #: the deflection limit per metre of structure height (m/m): the limit is ``max(fe_displacement_limit,
     #: fe_displacement_per_height * height_after)``; 0 keeps the fixed limit
     fe_displacement_per_height: float = 0.0
+    #: pay a print's terms (printability, structure, and proximity where it pays only with a print) for the share
+    #: of the segment inside the play field (the scene's ``segment_outside_share``): a segment half outside earns
+    #: half, one wholly outside nothing. False: a print pays wherever it stands (the paper). Issue 30: the learners
+    #: that follow the blocks printed 21-29 % of their volume outside the field, leaning columns the paper's
+    #: reward pays in full
+    field_only: bool = False
     # -- ORIGINAL
     stage_self: float = 0.0
     stage_table: float = 0.04
@@ -347,9 +355,20 @@ def _shared_terms(info: PrintStepInfo, p: PrintRewardParams, w_prox: float, w_pr
     """What both presets pay a collision-free pose: (printable, proximity, printability, f_distance, f_tilt)."""
     prox_ratio, fd, ft = proximity_factor(info, p)
     printable = counts_as_printable(info, p)
-    proximity = w_prox * prox_ratio if printable or p.proximity_when == "free" else 0.0
-    printability = w_print * _clip01(info.printability_ratio) if printable else 0.0
+    inside = field_share(info, p) if printable else 0.0
+    proximity = w_prox * prox_ratio * (inside if p.proximity_when == "printable" else 1.0) \
+        if printable or p.proximity_when == "free" else 0.0
+    printability = w_print * _clip01(info.printability_ratio) * inside
     return printable, proximity, printability, fd, ft
+
+
+def field_share(info: PrintStepInfo, p: PrintRewardParams = PAPER) -> float:
+    """What of a print pays: 1, or with ``field_only`` the share of the segment inside the play field (a
+    non-finite share counts as all outside)."""
+    if not p.field_only:
+        return 1.0
+    share = info.segment_outside_share
+    return 1.0 - min(max(share, 0.0), 1.0) if math.isfinite(share) else 0.0
 
 
 def _paper(info: PrintStepInfo, p: PrintRewardParams) -> PrintRewardTerms:
@@ -363,7 +382,7 @@ def _paper(info: PrintStepInfo, p: PrintRewardParams) -> PrintRewardTerms:
         f_def = fe_factor(info, p)
     else:
         f_def = deformation_factor(info.displacement_mean, p)
-    structure = p.w_struct * f_struct * f_def
+    structure = p.w_struct * f_struct * f_def * field_share(info, p)
     return PrintRewardTerms(
         total=proximity + printability + structure,
         proximity=proximity,
@@ -383,7 +402,7 @@ def _original(info: PrintStepInfo, p: PrintRewardParams) -> PrintRewardTerms:
         return PrintRewardTerms(total=stage, stage=stage)
     printable, proximity, printability, fd, ft = _shared_terms(info, p, p.orig_w_prox, p.orig_w_print)
     g = original_growth(info, p) if printable else 0.0
-    structure = p.orig_w_struct * g
+    structure = p.orig_w_struct * g * field_share(info, p)
     return PrintRewardTerms(
         total=stage + proximity + printability + structure,
         stage=stage,

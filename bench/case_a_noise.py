@@ -20,6 +20,7 @@ Run: .venv/bin/python bench/case_a_noise.py [--episodes 5] [--sigmas 0 0.05 0.1 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
@@ -67,8 +68,10 @@ def main() -> None:
     ap.add_argument("--sigmas", type=float, nargs="+", default=[0.0, 0.05, 0.1, 0.2, 0.3])
     ap.add_argument("--cap", type=int, default=3, help="low: the stack it stops at")
     ap.add_argument("--success-stack", type=int, default=None, help="end a play as a success at this stack")
+    ap.add_argument("--reward", default="net", help="a preset name or JSON of agent.rewards.RewardParams")
     args = ap.parse_args()
-    env = gym.make("deepbuilder/BlockStackingLocal-v0", observe="heights+tip", obs_noise_std=0.0, reward="net",
+    reward = json.loads(args.reward) if args.reward.lstrip().startswith("{") else args.reward
+    env = gym.make("deepbuilder/BlockStackingLocal-v0", observe="heights+tip", obs_noise_std=0.0, reward=reward,
                    config={"action_mode": "pose", "pose_height": "structure"}, success_stack=args.success_stack)
     t0 = time.perf_counter()
     print(f"## case A under action noise: {args.episodes} held-out seeds (from {EVAL_SEED}), mean per play\n")
@@ -87,7 +90,7 @@ def main() -> None:
     finally:
         env.close()
     print(f"\n{time.perf_counter() - t0:.0f} s; command: .venv/bin/python bench/case_a_noise.py --episodes "
-          f"{args.episodes} --sigmas {' '.join(str(s) for s in args.sigmas)} --cap {args.cap}"
+          f"{args.episodes} --sigmas {' '.join(str(s) for s in args.sigmas)} --cap {args.cap} --reward '{args.reward}'"
           + (f" --success-stack {args.success_stack}" if args.success_stack else ""))
 
 

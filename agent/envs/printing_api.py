@@ -93,6 +93,7 @@ FIELDS: dict[str, str] = {
     "tallest_on_block": "tallest_on_block",
     "tallest_top": "tallest_top",
     "block_tops": "block_tops",
+    "segment_outside_share": "segment_outside_share",
     "observation": "observation",
     "timings": "time_s",
     # reset reply only
@@ -157,6 +158,8 @@ class PrintStepInfo:
     toolpath_layers: int = 0
     print_time_s: float = 0.0
     segment_volume: float = 0.0
+    #: the share (0..1) of the printed segment's volume outside the play field (0 when nothing was printed)
+    segment_outside_share: float = 0.0
     #: (x, y, z) of the candidate segment (m); z is the segment height
     segment_size: tuple[float, ...] = ()
     #: structure height above the table (m)
@@ -240,6 +243,7 @@ class PrintStepInfo:
             "toolpath_layers": self.toolpath_layers,
             "print_time_s": self.print_time_s,
             "segment_volume": self.segment_volume,
+            "segment_outside_share": self.segment_outside_share,
             "segment_size": self.segment_size,
             "height_before": self.height_before,
             "height_after": self.height_after,
@@ -443,6 +447,7 @@ def parse_step(content: Mapping[str, Any]) -> PrintStepInfo:
         tallest_on_block=bool(content.get(f["tallest_on_block"], False)),
         tallest_top=_floats(content.get(f["tallest_top"])),
         block_tops=tuple(_floats(t) for t in content.get(f["block_tops"]) or ()),
+        segment_outside_share=_float(content.get(f["segment_outside_share"]), 0.0),
         observation=obs,
         observation_encoder=_encoder(content),
         timings={str(k): float(v) for k, v in (content.get(f["timings"]) or {}).items()},

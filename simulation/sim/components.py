@@ -58,6 +58,9 @@ class BuildMeasures:
     #: per initial block, the highest point (x, y, z) of the structure standing on it (the block's own top centre
     #: when nothing was printed on it): where the sensing would find each structure's tip
     block_tops: tuple[tuple[float, float, float], ...] = ()
+    #: the last printed segment's volume outside the field over its volume (0 before the first print): what a
+    #: reward that pays only for the field charges for the print that made these measures
+    segment_outside_share: float = 0.0
 
     @property
     def outside_share(self) -> float:
@@ -71,7 +74,7 @@ class BuildMeasures:
                 "outside_share": self.outside_share, "tallest_height": self.tallest_height,
                 "tallest_covered_area": self.tallest_covered_area, "tallest_segments": self.tallest_segments,
                 "tallest_on_block": self.tallest_on_block, "tallest_top": list(self.tallest_top),
-                "block_tops": [list(t) for t in self.block_tops]}
+                "block_tops": [list(t) for t in self.block_tops], "segment_outside_share": self.segment_outside_share}
 
 
 @dataclass
@@ -182,8 +185,10 @@ class Contacts:
             m = measure_state(clipped, ground_z=0.0)
             if m.height > best[0]:
                 best = (m.height, m.covered_area, segments, has_block, m.highest_point)
+        last = self.inside[-1] + self.outside[-1] if self.inside else 0.0
         return BuildMeasures(on_structure, on_table, float(sum(self.inside)), float(sum(self.outside)), *best,
-                             block_tops=tuple(tops[i] for i in range(self.blocks)))
+                             block_tops=tuple(tops[i] for i in range(self.blocks)),
+                             segment_outside_share=self.outside[-1] / last if last > 0 else 0.0)
 
 
 def _highest_point(solid: m3d.Manifold) -> tuple[float, float, float]:

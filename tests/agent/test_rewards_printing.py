@@ -190,6 +190,30 @@ def test_paper_best_action_is_one() -> None:
     assert t.stage == 0.0
 
 
+@pytest.mark.parametrize(("share", "paid"), [(0.0, 1.0), (0.25, 0.75), (0.5, 0.5), (1.0, 0.0), (-0.5, 1.0),
+                                             (2.0, 0.0), (math.nan, 0.0), (math.inf, 0.0)])
+def test_field_only_pays_a_print_for_its_share_inside_the_field(share: float, paid: float) -> None:
+    """With field_only a print earns its printability, structure and (print-gated) proximity for the share of the
+    segment inside the field; a bad share is the worst case; without it (the paper) the share changes nothing."""
+    step = printed(tcp_state_distance=0.0, tcp_tilt=0.0, segment_outside_share=share)
+    gated = PrintRewardParams(proximity_when="printable", field_only=True)
+    t = print_reward(step, gated)
+    assert (t.proximity, t.printability, t.structure) == pytest.approx((0.4 * paid, 0.3 * paid, 0.3 * paid))
+    assert print_reward(step, PAPER).total == pytest.approx(1.0)
+    assert print_reward(step, PrintRewardParams(proximity_when="printable")).total == pytest.approx(1.0)
+    free = print_reward(step, PrintRewardParams(field_only=True))  # proximity for the pose: not a print's term
+    assert free.proximity == pytest.approx(0.4) and free.printability == pytest.approx(0.3 * paid)
+    orig = print_reward(step, PrintRewardParams(preset="original", field_only=True))
+    assert orig.structure == pytest.approx(0.3 * paid) and orig.printability == pytest.approx(0.2 * paid)
+
+
+def test_field_only_is_read_from_a_step_reply() -> None:
+    """The scene's segment_outside_share reaches the step info (0 where a reply has none)."""
+    reply = {"collision": "none", "reachable": True, "printable": True, "segment_outside_share": 0.4}
+    assert parse_step(reply).segment_outside_share == pytest.approx(0.4)
+    assert parse_step({"collision": "none"}).segment_outside_share == 0.0
+
+
 # ------------------------------------------------------------------------------------------------ ORIGINAL
 @pytest.mark.parametrize(("cls", "reachable", "expected"), [
     ("self", False, 0.0), ("table", False, 0.04), ("walls_ceiling", False, 0.08), ("state", False, 0.12),

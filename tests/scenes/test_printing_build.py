@@ -47,7 +47,12 @@ def test_a_column_on_the_block_is_on_the_structure_one_beside_it_is_not(tmp_path
     assert on["block_tops"][0][2] == pytest.approx(on["tallest_height"]) and on["tallest_height"] > 0.16
     off = scene.act(ActArgs(action=action_into(cfg, -0.8, -0.15, 0.01)))  # on the table, 20 cm away
     assert off["printable"] and (off["segments_on_structure"], off["segments_on_table"]) == (1, 1)
-    assert off["tallest_segments"] == 1 and off["outside_share"] == 0.0
+    assert off["tallest_segments"] == 1 and off["outside_share"] == 0.0 and off["segment_outside_share"] == 0.0
+    x_edge = cfg.field_center[0] + cfg.field_size[0] / 2  # a segment centred on the field's edge: half outside
+    edge = scene.act(ActArgs(action=action_into(cfg, x_edge, -0.15, 0.01)))
+    assert edge["printable"] and edge["segment_outside_share"] == pytest.approx(0.5, abs=0.05)
+    missed = scene.act(ActArgs(action=[1.0, 1.0, -1.0, 0.0, 0.0, 0.0, 0.0]))
+    assert not missed["printable"] and missed["segment_outside_share"] == 0.0  # nothing printed, nothing outside
     scene.close()
 
 

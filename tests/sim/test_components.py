@@ -48,9 +48,12 @@ def test_what_lies_outside_the_field_counts_for_nothing() -> None:
     # centred on the field's edge x = -0.5: half of it outside, and a column entirely outside, taller
     half = at(-0.5, 0.0, 0.045)
     out1, out2 = at(-0.4, 0.2, 0.045), at(-0.4, 0.2, 0.134)
-    for s in (half, out1, out2):
+    c.add_segment(half)
+    assert c.measures([half]).segment_outside_share == pytest.approx(0.5, rel=1e-6)  # the last print's share
+    for s in (out1, out2):
         c.add_segment(s)
     m = c.measures([half, out1, out2])
+    assert m.segment_outside_share == pytest.approx(1.0)
     assert m.volume_inside == pytest.approx(0.09 ** 3 / 2, rel=1e-6)
     assert m.outside_share == pytest.approx(2.5 / 3, rel=1e-6)
     # the tallest structure inside is the half segment (the taller column is outside)

@@ -187,6 +187,8 @@ class PrintingScene(Scene):
             info[f"{key}_before"] = before[f"{key}_after"]
             info[f"{key}_gain"] = after[f"{key}_after"] - before[f"{key}_after"]
         info.update(after)
+        if not printed:  # the measures repeat the last print's: this act printed nothing, so nothing of it lies out
+            info["segment_outside_share"] = 0.0
         stages["total"] = time.perf_counter() - t[0]
         info["time_s"] = stages
         if self.cfg.screenshots:
