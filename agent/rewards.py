@@ -24,7 +24,11 @@ The scene measures; the client decides what is good. :func:`shaped_reward` turns
   per level held, not once per time built. Without it a learner games the growth term: SAC with the tip
   observation knocks its stack down (-0.05) and builds it again (+0.7 a level), 10.7 growths per play for a final
   stack of 4.5, and out-earns every scripted stacking policy (``bench/case_a_scripted.py``). The ``net`` preset is
-  the paper's constants with it.
+  the paper's constants with it. The ``tall`` preset adds ``growth_per_level`` 0.35 to it: with ``net`` a
+  learner settled on 3-block stacks and spread the other drops (its training return 6.1, the return of a
+  script that does so; an 11-block stack earns 11 with a play ended there), because under its own sampling noise a
+  tall stack rarely survives; with ``tall`` the 11-block stack earns 30 against the low script's 8
+  (``bench/case_a_noise.py --reward tall``), and a knocked-down level still gives back what it earned.
 
 The angle term uses the scene's TCP-block angle, which is taken up to the block's symmetry (a square block
 turned 90 deg about its vertical axis is the same block).
@@ -80,7 +84,8 @@ class RewardParams:
 PAPER = RewardParams()
 #: named presets: the paper's constants, and the paper's with a growth that rises with the stack's level
 PRESETS: dict[str, RewardParams] = {"paper": PAPER, "stack": RewardParams(growth_per_level=0.35),
-                                    "net": RewardParams(collapse_refund=True)}
+                                    "net": RewardParams(collapse_refund=True),
+                                    "tall": RewardParams(growth_per_level=0.35, collapse_refund=True)}
 
 
 def params_from(spec: str | Mapping[str, Any] | P, presets: Mapping[str, P], cls: type[P]) -> P:

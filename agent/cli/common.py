@@ -191,10 +191,12 @@ def env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_op
                    "0.01)")
     g.add_argument("--reward", default=None, help="the reward: a preset (case a: paper; stack -- growth rising "
                    "with the stack's level; net -- the paper's, and levels a stack loses give back their growth, so "
-                   "that knocking a stack down and building it again pays nothing; case b: paper, original) or a JSON "
+                   "that knocking a stack down and building it again pays nothing; tall -- net with the growth "
+                   "rising with the level, what makes a learner stack; case b: paper, original, fe) or a JSON "
                    "object of fields over a preset (case a: agent.rewards.RewardParams, e.g. '{\"growth_per_level\": "
                    "0.5}'; case b: agent.rewards_printing.PrintRewardParams, e.g. '{\"proximity_when\": "
-                   "\"printable\"}': proximity paid only with a printable candidate) (default: paper)")
+                   "\"printable\"}': proximity paid only with a printable candidate; '{\"field_only\": true}': a print "
+                   "paid for its share inside the play field) (default: paper)")
     g.add_argument("--scene-target", default=None, help="in-process ids: another scene class, 'module:Class'")
     p.set_defaults(default_env=default_env)
 

@@ -186,7 +186,8 @@ def test_collapse_refund_pays_each_level_once_however_often_it_is_built() -> Non
     assert net.collapse_refund and {**net.__dict__, "collapse_refund": False} == PAPER.__dict__
     assert build_knock_rebuild(PAPER) == pytest.approx(7 * PAPER.growth)
     assert build_knock_rebuild(net) == pytest.approx(4 * PAPER.growth)
-    stack_net = RewardParams(growth_per_level=0.35, collapse_refund=True)
+    stack_net = reward_params("tall")
+    assert stack_net == RewardParams(growth_per_level=0.35, collapse_refund=True)
     assert build_knock_rebuild(stack_net) == pytest.approx(sum(0.7 + 0.35 * k for k in range(4)))
     drop = info(collapsed=True, stack_blocks=1, stack_blocks_before=4)
     assert shaped_reward(drop).total == pytest.approx(PAPER.collapse)
