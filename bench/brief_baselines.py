@@ -8,7 +8,8 @@ Every policy plays the goal env in this process (``deepbuilder/PrintingGoalLocal
 pose action, ``heights16``); ``--run LABEL=RUN_DIR`` adds a trained run (its run.json's env kwargs but the briefs).
 
 Run: .venv/bin/python bench/brief_baselines.py [--briefs held_out:column,held_out:canopy] [--episodes 10]
-     [--select 2] [--no-constant] [--population 8 --iterations 2] [--run HER=runs/her/s0 ...]
+     [--select 2] [--no-constant] [--policies planner] [--population 8 --iterations 2] [--score check]
+     [--restarts 2 --planner-seed 0] [--run HER=runs/her/s0 ...]
      [--out bench/results/brief_baselines.json]
 """
 
@@ -28,6 +29,15 @@ from agent.baselines import ConstantPolicy, ModelPolicy, RandomPolicy
 from agent.goal_baselines import HELD_OUT_SEED, BriefOracle, best_constant_goal, brief_rows, summary
 from agent.planner import CemPlanner
 
+POLICIES = ("random", "scripted", "best_constant", "planner")
+
+
+def per_segment(rows: list[dict[str, Any]], brief: str, policy: str) -> float:
+    """The simulated actions of every play of ``policy`` on ``brief`` over the segments they built (NaN: none)."""
+    mine = [r for r in rows if r["brief"] == brief and r["policy"] == policy]
+    built = sum(r["segments"] for r in mine)
+    return sum(r["simulated"] for r in mine) / built if built else float("nan")
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=(__doc__ or "").split("\n\n")[0])
@@ -35,21 +45,31 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=10)
     ap.add_argument("--select", type=int, default=2, help="training seeds per constant of the CEM search")
     ap.add_argument("--no-constant", action="store_true")
+    ap.add_argument("--policies", default=",".join(POLICIES),
+                    help=f"which of {', '.join(POLICIES)} to play (comma-separated; trained runs always)")
     ap.add_argument("--population", type=int, default=8)
     ap.add_argument("--iterations", type=int, default=2)
+    ap.add_argument("--score", choices=("check", "goal"), default="check",
+                    help="the planner's score: the exact check plus the goal vectors, or the goal vectors alone")
+    ap.add_argument("--restarts", type=int, default=2, help="the planner's plans again from the reset on failure")
+    ap.add_argument("--planner-seed", type=int, default=0, help="the planner's sampling seed")
     ap.add_argument("--config", default='{"material": "ninjaflex"}')
     ap.add_argument("--run", action="append", default=[], metavar="LABEL=RUN_DIR")
     ap.add_argument("--out", default="bench/results/brief_baselines.json")
     args = ap.parse_args()
+    wanted = {p.strip() for p in args.policies.split(",") if p.strip()}
+    if not wanted <= set(POLICIES):
+        ap.error(f"expected --policies of {', '.join(POLICIES)}, got {args.policies!r}")
     chosen = briefs_mod.select(args.briefs)
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + args.episodes))
     rows: list[dict[str, Any]] = []
     timings: dict[str, float] = {}
     for brief in chosen:
-        env = gym.make("deepbuilder/PrintingGoalLocal-v0", briefs=[brief], config=json.loads(args.config)).unwrapped
+        made = gym.make("deepbuilder/PrintingGoalLocal-v0", briefs=[brief], config=json.loads(args.config))
+        env: Any = made.unwrapped
         try:
-            policies: list[Any] = [RandomPolicy(7, 0), BriefOracle(env.scene_cfg)]
-            if not args.no_constant:
+            policies: list[Any] = [p for p in (RandomPolicy(7, 0), BriefOracle(env.scene_cfg)) if p.name in wanted]
+            if not args.no_constant and "best_constant" in wanted:
                 t0 = time.perf_counter()
                 const = ConstantPolicy(best_constant_goal(env, list(range(args.select))))
                 const.name = "best_constant"
@@ -64,18 +84,24 @@ def main() -> None:
                 t0 = time.perf_counter()
                 rows += brief_rows(env, policy, seeds)
                 timings[f"{policy.name}_{brief.name}"] = time.perf_counter() - t0
-            planner = CemPlanner(env, population=args.population, iterations=args.iterations, seed=0)
-            t0 = time.perf_counter()
-            rows += [planner.plan(s).row(s) for s in seeds]
-            timings[f"planner_{brief.name}"] = time.perf_counter() - t0
+            if "planner" in wanted:
+                planner = CemPlanner(env, population=args.population, iterations=args.iterations, score=args.score,
+                                     restarts=args.restarts, seed=args.planner_seed)
+                t0 = time.perf_counter()
+                rows += [planner.plan(s).row(s) for s in seeds]
+                timings[f"planner_{brief.name}"] = time.perf_counter() - t0
         finally:
             env.close()
     table = summary(rows)
-    print("| brief | policy | success [95 % CI] | distance | actions | segments | simulated actions |")
-    print("|---|---|---|---|---|---|---|")
+    for r in table:
+        r["simulated_per_segment"] = per_segment(rows, r["brief"], r["policy"])
+    print("| brief | policy | success [95 % CI] | distance | actions | segments | simulated actions | "
+          "simulated per segment |")
+    print("|---|---|---|---|---|---|---|---|")
     for r in table:
         print(f"| {r['brief']} | {r['policy']} | {r['success']:.2f} [{r['success_lo']:.2f}, {r['success_hi']:.2f}] "
-              f"| {r['distance']:.3f} | {r['actions']:.1f} | {r['segments']:.1f} | {r['simulated']:.1f} |")
+              f"| {r['distance']:.3f} | {r['actions']:.1f} | {r['segments']:.1f} | {r['simulated']:.1f} "
+              f"| {r['simulated_per_segment']:.1f} |")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"command": " ".join(["bench/brief_baselines.py", *[f"{k}={v}" for k, v in

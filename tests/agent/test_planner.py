@@ -10,6 +10,7 @@ from typing import Any, cast
 import gymnasium as gym
 import httpx
 import numpy as np
+import pytest
 
 from agent.baselines import RandomPolicy
 from agent.envs.goal_printing import PrintingGoalEnv
@@ -65,3 +66,39 @@ def test_scripted_and_random_baselines_per_family() -> None:
     assert table["random"]["success"] == 0.0 and table["random"]["actions"] == 12  # the env's: the longest brief's
     lo, hi = wilson(2, 2)
     assert 0.3 < lo < 1.0 == hi
+
+
+def _goal_env(brief: str) -> PrintingGoalEnv:
+    return cast(PrintingGoalEnv, gym.make("deepbuilder/PrintingGoalLocal-v0", briefs=brief,
+                                          config={"material": "ninjaflex"}).unwrapped)
+
+
+def test_the_exact_check_scores_a_canopy_whose_goal_vectors_are_met() -> None:
+    env = _goal_env("canopy-heldout")
+    try:
+        # the goal vectors alone: the map's cell centres are met, the rectangle's edges bare (66 % of 80 %)
+        old = CemPlanner(env, score="goal", restarts=0).plan(100_000)
+        assert not old.success and old.info["goal_distance"] == 0 and old.distance > 0.1
+        new = CemPlanner(env).plan(100_000)
+        assert new.success and new.attempts == 1 and new.distance == 0
+        assert new.simulated == len(new.actions) * 17  # 2 rounds of 8 trials and the committed act each
+        assert env.check_now(new.info).success
+    finally:
+        env.close()
+
+
+def test_a_failed_bridge_plan_restarts_from_the_reset_and_leaves_its_best() -> None:
+    env = _goal_env("bridge")
+    try:
+        once = CemPlanner(env, restarts=0).plan(100_007)
+        assert not once.success and once.attempts == 1
+        again = CemPlanner(env).plan(100_007)
+        assert again.success and again.attempts == 2 and again.simulated > once.simulated
+        assert env.check_now(again.info).success  # the env holds the plan that met the brief
+        # both attempts fail: the better one, the first, is acted again and the env holds it
+        best = CemPlanner(env, restarts=1).plan(100_008)
+        assert not best.success and best.attempts == 2
+        assert env.check_now(best.info).distance == pytest.approx(best.distance)
+        assert best.info["play"]["final_segments"] == best.segments
+    finally:
+        env.close()
