@@ -4,11 +4,14 @@
 * :mod:`agent.briefs.checks` -- the exact check of a goal on a state mesh and the goal vectors of the
   goal-conditioned env (:mod:`agent.envs.goal_printing`);
 * :mod:`agent.briefs.geometry` -- vertical rays through the state mesh;
+* :mod:`agent.briefs.target_mesh` -- a shape's target as a closed mesh file (``"mesh": "arch.stl"``), read here on
+  the client and never by a service;
 * ``library/*.json`` -- the shipped briefs (package data), ``train`` and ``held_out``.
 
 :func:`load` reads a brief from a file, a JSON text or a library name; :func:`select` a set of library briefs by
 name, family and split (``"train"``, ``"held_out:column"``, ``"column-on-block"``, ...). Every mistake is a
-:class:`BriefError` of one line: what was expected and what came.
+:class:`BriefError` of one line: what was expected and what came. A brief's ``mesh`` path is relative to the
+brief file's folder (the library's for a library brief, the working directory for a JSON text), or absolute.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from typing import Any
 import pydantic
 
 from agent.briefs.models import BRIEF_ADAPTER, AnyBrief, Goal, draw
+from agent.briefs.target_mesh import MeshError
 
 LIBRARY_DIR = Path(__file__).resolve().parent / "library"
 FAMILIES = ("column", "canopy", "bridge", "shape")
@@ -33,12 +37,16 @@ class BriefError(ValueError):
     """A brief that is not one: one line, expected vs got."""
 
 
-def parse(data: Any, where: str = "the brief") -> AnyBrief:
-    """A brief from decoded JSON; a :class:`BriefError` naming the first bad field."""
+def parse(data: Any, where: str = "the brief", base_dir: str | Path | None = None) -> AnyBrief:
+    """A brief from decoded JSON; a :class:`BriefError` naming the first bad field. ``base_dir``: the folder a
+    ``mesh`` path is relative to (None: the working directory)."""
     try:
-        return BRIEF_ADAPTER.validate_python(data)
+        return BRIEF_ADAPTER.validate_python(data, context={"base_dir": base_dir})
     except pydantic.ValidationError as exc:
         first = exc.errors()[0]
+        error = (first.get("ctx") or {}).get("error")
+        if isinstance(error, MeshError):  # its own line already says what was expected, what came, what to do
+            raise BriefError(f"{where}: {error}") from None
         # pydantic's path names the union's tag and constrained types ("column.height.constrained-float"): the
         # brief's own field names are what the designer wrote
         path = [str(p) for p in first["loc"]]
@@ -56,7 +64,7 @@ def library() -> dict[str, AnyBrief]:
     """Every shipped brief by name."""
     out: dict[str, AnyBrief] = {}
     for path in sorted(LIBRARY_DIR.glob("*.json")):
-        brief = parse(json.loads(path.read_text()), where=f"library brief {path.name}")
+        brief = parse(json.loads(path.read_text()), where=f"library brief {path.name}", base_dir=LIBRARY_DIR)
         out[brief.name] = brief
     return out
 
@@ -76,7 +84,7 @@ def load(source: str | Path) -> AnyBrief:
             data = json.loads(path.read_text())
         except json.JSONDecodeError as exc:
             raise BriefError(f"expected {path} to hold a JSON brief, got invalid JSON ({exc})") from None
-        return parse(data, where=str(path))
+        return parse(data, where=str(path), base_dir=path.resolve().parent)
     shipped = library()
     if text in shipped:
         return shipped[text]

@@ -6,8 +6,9 @@ Two readings of the same goal:
   per family -- column: the highest material within ``radius`` of the point reaches the height (less the
   tolerance); canopy: the share of the rectangle whose cover reaches the height (and leaves ``open_below`` free
   under it); bridge: the two blocks in one connected part of the voxelised structure (1 cm voxels, 6-connected);
-  shape: the built volume's intersection over union with the target (voxels of the initial blocks left out of both)
-  -- a success and a dense distance in [0, 1] (0 at success);
+  shape: the built volume's intersection over union with the target (voxels of the initial blocks left out of both;
+  a target mesh is read by the same rays, its parts united by the winding number, so that a mesh of a library
+  shape's boxes is that shape) -- a success and a dense distance in [0, 1] (0 at success);
 * **the goal vectors** of the goal-conditioned env (:func:`desired_map`, :func:`goal_distance`): a height map over the
   heights encoder's ``n x n`` cells (``heights16``: the scene's observation), in units of the play volume's height.
   The desired map holds per cell the height required (> 0), 0 where the field should stay clear, -1 where nothing
@@ -32,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.briefs.geometry import Columns, columns, grid_axes, parts
+from agent.briefs.geometry import RAY_JITTER, Columns, columns, grid_axes, parts
 from agent.briefs.models import Goal
 
 #: the exact check's ray spacing (m)
@@ -165,16 +166,40 @@ def _gap(labels: np.ndarray, la: int, lb: int, res: float) -> float:
 
 
 def target_occupancy(goal: Goal, cols: Columns, nz: int) -> np.ndarray:
-    """The shape goal's boxes as voxels of ``cols``' grid (``(nx, ny, nz)`` bool)."""
-    gx, gy = np.meshgrid(cols.xs, cols.ys, indexing="ij")
+    """The shape goal's boxes (or its mesh) as voxels of ``cols``' grid (``(nx, ny, nz)`` bool): a voxel is the
+    target's where its centre on the ray (the grid point shifted by the rays' jitter, as the built structure is
+    read) lies inside a box -- or inside the mesh, read by the same rays."""
+    if goal.mesh is not None:
+        return _mesh_columns(goal, cols.xs, cols.ys).occupancy(nz * cols.res)
     zc = (np.arange(nz) + 0.5) * cols.res
     out = np.zeros((*cols.shape, nz), dtype=bool)
-    for x, y, z, sx, sy, sz, yaw in goal.boxes:
+    for box, foot in zip(goal.boxes, _box_feet(goal.boxes, cols.xs, cols.ys), strict=True):
+        out |= foot[:, :, None] & (np.abs(zc - box[2]) <= box[5] / 2)[None, None, :]
+    return out
+
+
+def _box_feet(boxes: tuple[tuple[float, ...], ...], xs: np.ndarray, ys: np.ndarray) -> list[np.ndarray]:
+    """Per box (centre x, y, z, size x, y, z, yaw), which rays over ``xs`` x ``ys`` it stands over: the rays at
+    their jittered x-y (:data:`agent.briefs.geometry.RAY_JITTER`), so that no grid point falls on a box's side and a
+    box reads as a mesh of it does."""
+    gx, gy = np.meshgrid(np.asarray(xs) + RAY_JITTER[0], np.asarray(ys) + RAY_JITTER[1], indexing="ij")
+    feet = []
+    for x, y, _, sx, sy, _, yaw in boxes:
         c, s = math.cos(yaw), math.sin(yaw)
         u, v = c * (gx - x) + s * (gy - y), -s * (gx - x) + c * (gy - y)
-        foot = (np.abs(u) <= sx / 2) & (np.abs(v) <= sy / 2)
-        out |= foot[:, :, None] & (np.abs(zc - z) <= sz / 2)[None, None, :]
-    return out
+        feet.append((np.abs(u) <= sx / 2) & (np.abs(v) <= sy / 2))
+    return feet
+
+
+def _mesh_columns(goal: Goal, xs: np.ndarray, ys: np.ndarray) -> Columns:
+    """The rays over ``xs`` x ``ys`` through the goal's target mesh (its closed parts united), kept with the mesh."""
+    mesh = goal.mesh
+    assert mesh is not None
+    key = ("columns", xs.tobytes(), ys.tobytes())
+    if key not in mesh.cache:
+        mesh.cache[key] = columns(mesh.vertices, mesh.faces, xs, ys, winding=True)
+    cols: Columns = mesh.cache[key]
+    return cols
 
 
 def _shape(goal: Goal, cols: Columns, cfg: Any) -> tuple[bool, float, dict[str, Any]]:
@@ -221,12 +246,13 @@ def desired_map(goal: Goal, cfg: Any, n: int = 16) -> np.ndarray:
         line = np.hypot(gx - (a.x + t * d[0]), gy - (a.y + t * d[1])) <= 0.6 * cell
         free = ~(a.contains(gx, gy) | b.contains(gx, gy))
         out[line & free] = min(a.top, b.top) / vh
+    elif goal.mesh is not None:  # the highest target over each cell's centre, as for boxes
+        tops = _mesh_columns(goal, xs, ys).tops()
+        foot = tops > 0
+        out[foot] = np.maximum(out[foot], tops[foot] / vh)
     else:
-        for x, y, z, sx, sy, sz, yaw in goal.boxes:
-            c, s = math.cos(yaw), math.sin(yaw)
-            u, v = c * (gx - x) + s * (gy - y), -s * (gx - x) + c * (gy - y)
-            foot = (np.abs(u) <= sx / 2) & (np.abs(v) <= sy / 2)
-            out[foot] = np.maximum(out[foot], (z + sz / 2) / vh)
+        for box, foot in zip(goal.boxes, _box_feet(goal.boxes, xs, ys), strict=True):
+            out[foot] = np.maximum(out[foot], (box[2] + box[5] / 2) / vh)
     if goal.kind != "shape":  # a segment is wider than a cell: the ring around what is asked is free to use
         req = np.argwhere(out > 0)
         if len(req):

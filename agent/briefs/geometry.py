@@ -69,9 +69,12 @@ def grid_axes(field_center: tuple[float, float], field_size: tuple[float, float]
     return (cx - sx / 2 + (np.arange(nx) + 0.5) * sx / nx, cy - sy / 2 + (np.arange(ny) + 0.5) * sy / ny)
 
 
-def columns(vertices: np.ndarray, faces: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> Columns:
+def columns(vertices: np.ndarray, faces: np.ndarray, xs: np.ndarray, ys: np.ndarray, winding: bool = False
+            ) -> Columns:
     """The crossings of the vertical rays over ``xs`` x ``ys`` with the closed mesh ``vertices : (n, 3)``,
-    ``faces : (m, 3)``."""
+    ``faces : (m, 3)``. ``winding``: keep only where a ray enters and leaves the union of the mesh's closed parts
+    (its winding number turns non-zero and back to zero: faces facing down enter, up leave), so that parts that
+    overlap or touch count once (a brief's target mesh); else every crossing (the state mesh, one union)."""
     nx, ny = len(xs), len(ys)
     res = float(xs[1] - xs[0]) if nx > 1 else float(ys[1] - ys[0]) if ny > 1 else 1.0
     out: list[list[np.ndarray]] = [[np.zeros(0) for _ in range(ny)] for _ in range(nx)]
@@ -99,16 +102,24 @@ def columns(vertices: np.ndarray, faces: np.ndarray, xs: np.ndarray, ys: np.ndar
         v = ((b[t, 0] - ax) * (py - ay) - (px - ax) * (b[t, 1] - ay)) / det[t]
         hit = (u >= 0) & (v >= 0) & (u + v <= 1)
         z = a[t, 2] + u * (b[t, 2] - a[t, 2]) + v * (c[t, 2] - a[t, 2])
-        k, z = k[hit] + start, z[hit]
+        k, z, up = k[hit] + start, z[hit], det[t][hit] > 0  # counter-clockwise from above: the face looks up
         if not len(k):
             continue
         order = np.lexsort((z, k))
-        k, z = k[order], z[order]
+        k, z, up = k[order], z[order], up[order]
         bounds = np.flatnonzero(np.diff(k)) + 1
-        for kk, zz in zip(np.split(k, bounds), np.split(z, bounds), strict=True):
+        for kk, zz, uu in zip(np.split(k, bounds), np.split(z, bounds), np.split(up, bounds), strict=True):
             i, j = divmod(int(kk[0]), ny)
-            out[i][j] = zz
+            out[i][j] = _union_crossings(zz, uu) if winding else zz
     return Columns(np.asarray(xs), np.asarray(ys), res, out)
+
+
+def _union_crossings(z: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Of one ray's sorted crossings ``z`` (faces looking ``up`` or down), those where the winding number turns
+    between zero and non-zero (outward normals; inward ones give the same union)."""
+    inside = np.cumsum(np.where(up, -1, 1)) != 0
+    change = inside != np.concatenate(([False], inside[:-1]))
+    return z[change]
 
 
 def parts(occupancy: np.ndarray) -> tuple[np.ndarray, int]:

@@ -10,8 +10,9 @@ z = 0 the table top). Families:
 * ``canopy``: material over a rectangle of the table at a height (``open_below``: the lowest material there at
   least this high, so a canopy and not a solid block, when > 0);
 * ``bridge``: the two initial blocks (the scene's ``initial_blocks`` fixed to two) connected by printed material;
-* ``shape``: a target shape from :data:`SHAPES` (or boxes given in the brief) placed at a drawn x, y and yaw, built
-  when the built volume matches it within an intersection-over-union.
+* ``shape``: a target shape from :data:`SHAPES` (or boxes given in the brief, or a closed mesh file: ``"mesh":
+  "arch.stl"`` with ``units`` and ``origin``, see :mod:`agent.briefs.target_mesh`) placed at a drawn x, y and yaw,
+  built when the built volume matches it within an intersection-over-union.
 
 Every brief may ask the structural check (``structural``: it holds under its own weight by the FE analysis of
 ``geometry_service.lib.fe``, read from the scene where it reports it; see :mod:`agent.briefs.checks`).
@@ -22,10 +23,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, TypeAdapter, ValidationInfo, model_validator
+
+from agent.briefs.target_mesh import Origin, TargetMesh, Units, load_target
+from simulation.worker.scenes.printing_spec import PrintingConfig
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 #: a value or a range [lo, hi] drawn uniformly per episode
@@ -46,6 +51,9 @@ SHAPES: dict[str, tuple[tuple[float, float, float, float, float, float], ...]] =
     "overhang": ((0.0, 0.0, _C, _C, _C, 2 * _C), (_C, 0.0, 1.5 * _C, _C, _C, _C)),
 }
 Kind = Literal["column", "canopy", "bridge", "shape"]
+#: the play field and volume a mesh must fit: the printing scene's defaults (a brief's ``scene`` may set others)
+_FIELD_SIZE: tuple[float, float] = PrintingConfig.model_fields["field_size"].default
+_VOLUME_HEIGHT: float = PrintingConfig.model_fields["volume_height"].default
 
 
 class _Base(BaseModel):
@@ -102,24 +110,59 @@ class BridgeBrief(_Base):
 
 class ShapeBrief(_Base):
     kind: Literal["shape"] = "shape"
-    shape: str = Field(description=f"a shape of the library ({', '.join(SHAPES)}) or 'boxes' with ``boxes``")
+    shape: str = Field(description=f"a shape of the library ({', '.join(SHAPES)}), 'boxes' with ``boxes`` or 'mesh' "
+                       f"with ``mesh`` (may be left out with a mesh)")
     boxes: list[tuple[Finite, Finite, Finite, Finite, Finite, Finite]] | None = Field(default=None, max_length=64)
+    #: a closed mesh file (STL, OBJ, PLY, GLB, OFF): relative to the brief file's folder, or absolute
+    mesh: str | None = Field(default=None, min_length=1, max_length=1000)
+    #: the mesh file's length unit
+    units: Units = "m"
+    #: centre: the mesh's x-y bounding box centred on the placement, its lowest point on the table; model: as is
+    origin: Origin = "centre"
     at: tuple[Range, Range]
     yaw_deg: Range = 0.0
     iou: float = Field(default=0.8, gt=0.0, le=1.0)
+    _target: TargetMesh | None = PrivateAttr(default=None)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _mesh_names_the_shape(cls, data: Any) -> Any:
+        if isinstance(data, dict) and data.get("mesh") is not None and "shape" not in data:
+            return {**data, "shape": "mesh"}
+        return data
 
     @model_validator(mode="after")
-    def _known(self) -> ShapeBrief:
+    def _known(self, info: ValidationInfo) -> ShapeBrief:
+        if self.shape != "mesh" and (self.mesh is not None or "units" in self.model_fields_set
+                                     or "origin" in self.model_fields_set):
+            raise ValueError(f"expected mesh, units and origin only with shape 'mesh', got shape {self.shape!r}")
         if self.shape == "boxes":
             if not self.boxes:
                 raise ValueError("expected boxes (centre x, y, z and size x, y, z each) with shape 'boxes', got none")
+        elif self.shape == "mesh":
+            if self.mesh is None or self.boxes is not None:
+                raise ValueError("expected a mesh file (mesh) and no boxes with shape 'mesh', got "
+                                 f"{'boxes' if self.boxes is not None else 'no mesh'}")
+            base = (info.context or {}).get("base_dir")
+            fx, fy = self.scene.get("field_size", _FIELD_SIZE)
+            self._target = load_target(self.mesh, Path(base) if base is not None else None, units=self.units,
+                                       origin=self.origin, field_size=(float(fx), float(fy)),
+                                       volume_height=float(self.scene.get("volume_height", _VOLUME_HEIGHT)))
         elif self.shape not in SHAPES:
-            raise ValueError(f"expected a shape of {sorted(SHAPES)} or 'boxes', got {self.shape!r}")
+            raise ValueError(f"expected a shape of {sorted(SHAPES)}, 'boxes' or 'mesh', got {self.shape!r}")
         elif self.boxes is not None:
             raise ValueError(f"expected no boxes with the library shape {self.shape!r}, got {len(self.boxes)}")
         return self
 
+    @property
+    def target_mesh(self) -> TargetMesh | None:
+        """The loaded mesh in the shape's frame (shape 'mesh'), else None."""
+        return self._target
+
     def shape_boxes(self) -> tuple[tuple[float, ...], ...]:
+        """The target's boxes in the shape's frame; () for a mesh."""
+        if self.shape == "mesh":
+            return ()
         return tuple(tuple(b) for b in self.boxes) if self.boxes else SHAPES[self.shape]
 
 
@@ -170,10 +213,15 @@ class Goal:
     boxes: tuple[tuple[float, ...], ...] = ()
     #: the episode's initial blocks
     blocks: tuple[BlockAt, ...] = field(default=())
+    #: shape from a mesh: the target mesh in the world (placed); else None
+    mesh: TargetMesh | None = None
 
     def as_dict(self) -> dict[str, Any]:
-        return {"brief": self.brief.name, "kind": self.kind, "params": [round(v, 6) for v in self.params],
-                "boxes": [[round(v, 6) for v in b] for b in self.boxes]}
+        out = {"brief": self.brief.name, "kind": self.kind, "params": [round(v, 6) for v in self.params],
+               "boxes": [[round(v, 6) for v in b] for b in self.boxes]}
+        if self.mesh is not None:
+            out["mesh"] = self.mesh.source
+        return out
 
 
 def blocks_of(blocks: list[Any]) -> tuple[BlockAt, ...]:
@@ -213,4 +261,5 @@ def draw(brief: AnyBrief, rng: np.random.Generator, blocks: list[Any]) -> Goal:
     c, s = math.cos(yaw), math.sin(yaw)
     boxes = tuple((x + c * bx - s * by, y + s * bx + c * by, bz, sx, sy, sz, yaw)
                   for bx, by, bz, sx, sy, sz in brief.shape_boxes())
-    return Goal(brief, "shape", (x, y, yaw), boxes=boxes, blocks=bl)
+    mesh = brief.target_mesh.placed(x, y, yaw) if brief.target_mesh is not None else None
+    return Goal(brief, "shape", (x, y, yaw), boxes=boxes, blocks=bl, mesh=mesh)

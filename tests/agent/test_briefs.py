@@ -31,7 +31,7 @@ def test_the_library_ships_every_family_with_held_out_briefs() -> None:
     assert not trained_shapes & {b.shape for b in briefs.select("held_out:shape")}  # type: ignore[union-attr]
     assert [b.name for b in briefs.select("column-low,held_out:canopy")] == ["canopy-heldout", "column-low"]
     pyproject = (Path(__file__).parents[2] / "pyproject.toml").read_text()
-    assert 'agent = ["briefs/library/*.json"]' in pyproject  # shipped as package data
+    assert 'agent = ["briefs/library/*.json", "briefs/library/*.stl"]' in pyproject  # shipped as package data
 
 
 @pytest.mark.parametrize(("text", "message"), [
