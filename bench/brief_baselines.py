@@ -5,11 +5,14 @@ brief: the exact check's success rate with a Wilson 95 % interval, the median di
 simulated actions (the planner's trials and committed acts; for the others their actions).
 
 Every policy plays the goal env in this process (``deepbuilder/PrintingGoalLocal-v0``, the structure-relative
-pose action, ``heights16``); ``--run LABEL=RUN_DIR`` adds a trained run (its run.json's env kwargs but the briefs).
+pose action, ``heights16``), or on the instance manager at ``--manager-url`` (``deepbuilder/PrintingGoal-v0``; the
+token from ``$DEEPBUILDER_TOKEN``); ``--run LABEL=RUN_DIR`` adds a trained run (its run.json's env kwargs but the
+briefs). ``--instances N`` gives the planner N - 1 helper envs that share its trials (the same plan; in parallel on
+the manager, taking turns in this process): ``seconds`` has the planner's wall time per brief.
 
 Run: .venv/bin/python bench/brief_baselines.py [--briefs held_out:column,held_out:canopy] [--episodes 10]
      [--select 2] [--no-constant] [--policies planner] [--population 8 --iterations 2] [--score check]
-     [--restarts 2 --planner-seed 0] [--run HER=runs/her/s0 ...]
+     [--restarts 2 --planner-seed 0] [--instances 2 --manager-url http://127.0.0.1:8000] [--run HER=runs/her/s0 ...]
      [--out bench/results/brief_baselines.json]
 """
 
@@ -17,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -53,6 +57,8 @@ def main() -> None:
                     help="the planner's score: the exact check plus the goal vectors, or the goal vectors alone")
     ap.add_argument("--restarts", type=int, default=2, help="the planner's plans again from the reset on failure")
     ap.add_argument("--planner-seed", type=int, default=0, help="the planner's sampling seed")
+    ap.add_argument("--instances", type=int, default=1, help="the planner's scenes (its env and N - 1 helpers)")
+    ap.add_argument("--manager-url", default=None, help="play on this instance manager instead of in this process")
     ap.add_argument("--config", default='{"material": "ninjaflex"}')
     ap.add_argument("--run", action="append", default=[], metavar="LABEL=RUN_DIR")
     ap.add_argument("--out", default="bench/results/brief_baselines.json")
@@ -60,13 +66,24 @@ def main() -> None:
     wanted = {p.strip() for p in args.policies.split(",") if p.strip()}
     if not wanted <= set(POLICIES):
         ap.error(f"expected --policies of {', '.join(POLICIES)}, got {args.policies!r}")
+    if args.instances < 1:
+        ap.error(f"expected --instances 1 or more, got {args.instances}")
     chosen = briefs_mod.select(args.briefs)
     seeds = list(range(HELD_OUT_SEED, HELD_OUT_SEED + args.episodes))
     rows: list[dict[str, Any]] = []
     timings: dict[str, float] = {}
+
+    def make(brief: Any, k: int) -> Any:
+        kwargs: dict[str, Any] = {"briefs": [brief], "config": json.loads(args.config)}
+        if args.manager_url is None:
+            return gym.make("deepbuilder/PrintingGoalLocal-v0", **kwargs).unwrapped
+        return gym.make("deepbuilder/PrintingGoal-v0", manager_url=args.manager_url,
+                        token=os.environ.get("DEEPBUILDER_TOKEN"), session=f"brief-baselines-{brief.name}-{k}",
+                        **kwargs).unwrapped
+
     for brief in chosen:
-        made = gym.make("deepbuilder/PrintingGoalLocal-v0", briefs=[brief], config=json.loads(args.config))
-        env: Any = made.unwrapped
+        env: Any = make(brief, 1)
+        helpers: list[Any] = []
         try:
             policies: list[Any] = [p for p in (RandomPolicy(7, 0), BriefOracle(env.scene_cfg)) if p.name in wanted]
             if not args.no_constant and "best_constant" in wanted:
@@ -85,12 +102,15 @@ def main() -> None:
                 rows += brief_rows(env, policy, seeds)
                 timings[f"{policy.name}_{brief.name}"] = time.perf_counter() - t0
             if "planner" in wanted:
-                planner = CemPlanner(env, population=args.population, iterations=args.iterations, score=args.score,
-                                     restarts=args.restarts, seed=args.planner_seed)
-                t0 = time.perf_counter()
-                rows += [planner.plan(s).row(s) for s in seeds]
-                timings[f"planner_{brief.name}"] = time.perf_counter() - t0
+                helpers += [make(brief, k) for k in range(2, args.instances + 1)]
+                with CemPlanner(env, population=args.population, iterations=args.iterations, score=args.score,
+                                restarts=args.restarts, seed=args.planner_seed, helpers=helpers) as planner:
+                    t0 = time.perf_counter()
+                    rows += [planner.plan(s).row(s) for s in seeds]
+                    timings[f"planner_{brief.name}"] = time.perf_counter() - t0
         finally:
+            for h in helpers:
+                h.close()
             env.close()
     table = summary(rows)
     for r in table:

@@ -3,7 +3,8 @@
 The brief (a JSON file, a JSON object or a library name: :mod:`agent.briefs`) is built in the goal env
 (in-process, or on the instance manager with ``--manager-url``) by the planner on the true model (``--planner
 cem``, the default), the scripted policy of its family (``--planner scripted``) or a trained policy (``--model
-RUN``). Into ``DIR`` go ``plan.json`` (the brief, the goal drawn, the seed, the actions, the exact check, the
+RUN``); ``--instances N`` spreads the planner's trials over N scenes (on the manager, in parallel) for the
+same plan. Into ``DIR`` go ``plan.json`` (the brief, the goal drawn, the seed, the actions, the exact check, the
 segments, the simulated actions spent), ``toolpaths.json`` (every segment's tool path with its way points),
 ``structure.png``, ``structure.glb`` and ``structure.3dm``, and the robot program: ``run.json`` +
 ``program.json``, which ``deepbuilder execute DIR --dry-run --seed SEED`` runs like a trained run. The design
@@ -32,6 +33,8 @@ def cmd_design(args: argparse.Namespace) -> int:
     except BriefError as exc:
         raise UsageError(str(exc)) from None
     config = json_object(args.config, "--config")
+    if args.instances < 1:
+        raise UsageError(f"expected --instances 1 or more, got {args.instances}")
     out = Path(args.out)
     if (out / "plan.json").exists() and not args.force:
         raise UsageError(f"expected an output folder without a design, got {out} with plan.json; choose another "
@@ -57,10 +60,17 @@ def cmd_design(args: argparse.Namespace) -> int:
         env: PrintingGoalEnv = gym.make(env_id, **kwargs).unwrapped  # type: ignore[assignment]
     except ValueError as exc:
         raise UsageError(f"expected a brief and --config the goal env takes, got: {exc}") from None
+    helpers: list[PrintingGoalEnv] = []
     try:
-        actions, simulated, info = _build(env, args)
+        for k in range(2, (args.instances if args.model is None and args.planner == "cem" else 1) + 1):
+            more = {**kwargs, "session": f"{kwargs['session']}-{k}"} if args.manager_url else \
+                {key: v for key, v in kwargs.items() if key != "session_dir"}  # a temporary folder of its own
+            helpers.append(gym.make(env_id, **more).unwrapped)  # type: ignore[arg-type]
+        actions, simulated, info = _build(env, args, helpers)
         plan = _record(env, out, brief, args, actions, simulated, info)
     finally:
+        for h in helpers:
+            h.close()
         env.close()
     from agent.briefs.program import write_program
 
@@ -78,14 +88,17 @@ def cmd_design(args: argparse.Namespace) -> int:
     return 0 if check["success"] else 1
 
 
-def _build(env: Any, args: argparse.Namespace) -> tuple[list[list[float]], int, dict[str, Any]]:
-    """The actions that build the brief, the simulated actions spent, the last step's info."""
+def _build(env: Any, args: argparse.Namespace, helpers: list[Any]) -> tuple[list[list[float]], int, dict[str, Any]]:
+    """The actions that build the brief, the simulated actions spent, the last step's info; ``helpers``: the
+    planner's further instances (``--instances``)."""
     import numpy as np
 
     if args.model is None and args.planner == "cem":
         from agent.planner import CemPlanner
 
-        result = CemPlanner(env, population=args.population, iterations=args.iterations, seed=args.seed).plan(args.seed)
+        with CemPlanner(env, population=args.population, iterations=args.iterations, seed=args.seed,
+                        helpers=helpers) as planner:
+            result = planner.plan(args.seed)
         return result.actions, result.simulated, result.info
     from agent.baselines import ModelPolicy, Policy
     from agent.goal_baselines import BriefOracle
@@ -137,6 +150,7 @@ def _record(env: Any, out: Path, brief: Any, args: argparse.Namespace, actions: 
     return {
         "brief": json.loads(brief.model_dump_json()), "goal": goal.as_dict() if goal else {}, "seed": args.seed,
         "planner": "model" if args.model else args.planner, "model": args.model, "actions": actions,
+        "instances": args.instances if args.model is None and args.planner == "cem" else 1,
         "simulated_actions": simulated, "check": check.as_dict(), "segments_printed": len(state["segments"]),
         "segments": [{k: g[k] for k in ("layer_frame", "size", "volume", "displacement")} for g in state["segments"]],
         "blocks": state["blocks"], "height": state.get("height_after"), "files": files,
@@ -176,6 +190,9 @@ def add_parser(sub: Any) -> None:
     d.add_argument("--seed", type=int, default=0, help="the scene's start (its initial blocks) and the planner's draws")
     d.add_argument("--population", type=int, default=8, help="cem: trial actions per round")
     d.add_argument("--iterations", type=int, default=2, help="cem: rounds per committed action")
+    d.add_argument("--instances", type=int, default=1, help="cem: scenes that share each round's trials (the same "
+                   "plan): with --manager-url as many instances on the manager, working in parallel; in this process "
+                   "as many scenes taking turns (pybullet holds the GIL)")
     d.add_argument("--config", default="{}", help="the printing scene's config as JSON, over the brief's and the goal "
                    "env's (e.g. '{\"material\": \"rigid\"}')")
     d.add_argument("--manager-url", default=None, help="plan on this instance manager instead of in this process")

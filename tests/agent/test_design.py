@@ -58,3 +58,19 @@ def test_a_bad_brief_is_exit_2_in_one_line(brief: str, message: str, tmp_path: P
     err = capsys.readouterr().err.strip()
     assert err.startswith("deepbuilder design: ") and message in err and "\n" not in err
     assert not (tmp_path / "d").exists()
+
+
+def test_the_planner_on_two_instances_designs_the_plan_of_one(tmp_path: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    plans = []
+    for n in (1, 2):
+        out = tmp_path / f"d{n}"
+        assert main(["design", str(BRIEF), "--out", str(out), "--instances", str(n), "--no-execute", "--config",
+                     '{"material": "rigid"}']) == 0
+        plans.append(json.loads((out / "plan.json").read_text()))
+    assert plans[1]["instances"] == 2 and plans[1]["check"]["success"]
+    assert plans[0]["actions"] == plans[1]["actions"] and plans[0]["simulated_actions"] == plans[1]["simulated_actions"]
+    with pytest.raises(SystemExit) as exc:
+        main(["design", str(BRIEF), "--out", str(tmp_path / "d0"), "--instances", "0"])
+    assert exc.value.code == 2 and "expected --instances 1 or more" in capsys.readouterr().err
+    assert not (tmp_path / "d0").exists()

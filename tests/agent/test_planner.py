@@ -1,7 +1,9 @@
 """The planner on the true model (issue 35) over the instance manager: it builds a held-out column through
 ``snapshot`` / ``restore`` calls (validated by the manager against the scene's spec), spends more simulated
 actions than it commits, and leaves the scene as its committed actions alone would; the scripted baselines per
-family play the same env; ``restore`` of an unknown id is a 422-free InvalidInput reply, not a dead worker."""
+family play the same env; ``restore`` of an unknown id is a 422-free InvalidInput reply, not a dead worker. On
+several instances (helpers) the planner makes the plan of one -- the same candidates, scores and committed actions,
+in process taking turns and over HTTP in parallel threads -- and refuses instances that diverge."""
 
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ import pytest
 from agent.baselines import RandomPolicy
 from agent.envs.goal_printing import PrintingGoalEnv
 from agent.goal_baselines import BriefOracle, brief_rows, summary, wilson
-from agent.planner import CemPlanner
+from agent.planner import CemPlanner, InstancesDiverged
 from tests.agent.conftest import TOKEN
 
 CONFIG = {"material": "rigid", "initial_blocks": [1, 1]}
@@ -102,3 +104,76 @@ def test_a_failed_bridge_plan_restarts_from_the_reset_and_leaves_its_best() -> N
         assert best.info["play"]["final_segments"] == best.segments
     finally:
         env.close()
+
+
+def _same_plan(one: Any, many: Any) -> None:
+    """The same plan: every round's candidates and scores bit for bit, the committed actions, the counts."""
+    assert len(one.rounds) == len(many.rounds) > 0
+    for (c1, s1), (c2, s2) in zip(one.rounds, many.rounds, strict=True):
+        np.testing.assert_array_equal(c1, c2)
+        assert s1 == s2
+    assert one.actions == many.actions
+    assert (one.success, one.distance, one.simulated, one.segments, one.attempts) == \
+        (many.success, many.distance, many.simulated, many.segments, many.attempts)
+
+
+def test_two_instances_in_process_make_the_plan_of_one() -> None:
+    envs = [_goal_env("canopy-heldout") for _ in range(3)]
+    try:
+        one = CemPlanner(envs[0], seed=3).plan(100_000)
+        with CemPlanner(envs[1], seed=3, helpers=[envs[2]]) as two:
+            assert not two.parallel  # in this process the scenes take turns (pybullet holds the GIL)
+            many = two.plan(100_000)
+        _same_plan(one, many)
+        assert many.success and one.mirrored == 0 and many.mirrored == len(many.actions)
+        # the helper holds what the env holds: every committed action was acted on it too
+        built, mirror = envs[1].backend.call("state", {}), envs[2].backend.call("state", {})
+        assert [g["volume"] for g in mirror["segments"]] == [g["volume"] for g in built["segments"]]
+    finally:
+        for e in envs:
+            e.close()
+
+
+def test_instances_that_diverge_are_refused() -> None:
+    env, other, small = _goal_env("canopy-heldout"), _goal_env("canopy-heldout"), _goal_env("canopy-small")
+    rigid = cast(PrintingGoalEnv, gym.make("deepbuilder/PrintingGoalLocal-v0", briefs="canopy-heldout",
+                                           config={"material": "rigid"}).unwrapped)
+    try:
+        with pytest.raises(ValueError, match="scene config"):
+            CemPlanner(env, helpers=[rigid])
+        with pytest.raises(ValueError, match="scenes of their own"):
+            CemPlanner(env, helpers=[env])
+        with pytest.raises(InstancesDiverged, match=r"after the reset of seed 100000.*desired_goal"):
+            CemPlanner(env, helpers=[small]).plan(100_000)
+        # a helper that was acted on besides the plan: the next commit's replies differ
+        planner = CemPlanner(env, helpers=[other])
+        steps = []
+        for e, x in ((env, 0.0), (other, 0.5)):
+            e.reset(seed=100_000)
+            steps.append(tuple(e.step(np.array([x, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32))))
+        with pytest.raises(InstancesDiverged, match=r"instance 1 .*different in the built height map"):
+            planner._agree(steps, "after committed action 1")
+    finally:
+        for e in (env, other, small, rigid):
+            e.close()
+
+
+def test_two_instances_over_http_in_parallel_make_the_plan_of_one_in_process(manager_url: str) -> None:
+    def make(session: str) -> PrintingGoalEnv:
+        return cast(PrintingGoalEnv, gym.make("deepbuilder/PrintingGoal-v0", manager_url=manager_url, token=TOKEN,
+                                              session=session, briefs="column-heldout", config=CONFIG).unwrapped)
+
+    local = cast(PrintingGoalEnv, gym.make("deepbuilder/PrintingGoalLocal-v0", briefs="column-heldout",
+                                           config=CONFIG).unwrapped)
+    envs = [make("planner-a"), make("planner-b")]
+    try:
+        one = CemPlanner(local, population=4, iterations=1, seed=0).plan(100_000)
+        with CemPlanner(envs[0], population=4, iterations=1, seed=0, helpers=envs[1:]) as two:
+            assert two.parallel  # a worker process each: the threads wait on their sockets
+            many = two.plan(100_000)
+        _same_plan(one, many)
+        assert many.success and many.mirrored == len(many.actions)
+    finally:
+        local.close()
+        for e in envs:
+            e.close()
