@@ -122,8 +122,9 @@ class TrainConfig:
     log_interval: int = 4
     #: ``None``: the sessions on ``env_kwargs``' manager; else a Ray cluster's managers (``agent.cli.cluster``)
     cluster: dict[str, Any] | None = None
-    #: Hindsight Experience Replay (SB3's ``HerReplayBuffer``; a goal env: ``deepbuilder/PrintingGoal*``): goals
-    #: relabelled per stored transition, chosen by ``her_strategy`` (future, final, episode)
+    #: Hindsight Experience Replay (SB3's ``HerReplayBuffer``; a goal env: ``deepbuilder/PrintingGoal*`` or
+    #: ``deepbuilder/BlockStackingGoal*``): goals relabelled per stored transition, chosen by ``her_strategy``
+    #: (future, final, episode)
     her: bool = False
     her_n_sampled_goal: int = 4
     her_strategy: str = "future"

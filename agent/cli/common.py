@@ -202,14 +202,20 @@ def env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_op
 
 
 def resolve_env(env: str | None, case: str | None, local: bool, default_env: str = MANAGER_ENV) -> str:
-    """The env id of ``--env`` / ``--case`` / ``--local``: ``--env`` as given (``--local`` turns it into its case's
+    """The env id of ``--env`` / ``--case`` / ``--local``: ``--env`` as given (``--local`` turns it into its in-process
+    twin, e.g. ``deepbuilder/BlockStackingGoal-v0`` into ``deepbuilder/BlockStackingGoalLocal-v0``, or else its case's
     in-process id); else the ``--case``'s (default: ``default_env``'s case) manager id, or its local id with
     ``--local``. ``--case`` that contradicts ``--env`` exits with both."""
     if env is not None and case is not None and cases.case_of(env).name != case:
         raise SystemExit(f"expected --env of case {case} with --case {case}, got --env {env} (case "
                          f"{cases.case_of(env).name})")
     if env is not None:
-        return cases.case_of(env).local_env if local else env
+        if not local:
+            return env
+        from agent.envs import ENV_IDS
+
+        twin = env if "Local-v" in env else env.replace("-v", "Local-v", 1)  # a goal id keeps its goal: its twin
+        return twin if twin in ENV_IDS else cases.case_of(env).local_env
     if case is None:
         return cases.case_of(default_env).local_env if local else default_env
     chosen = cases.CASES[case]

@@ -116,11 +116,12 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 def goal_kwargs(args: argparse.Namespace, kwargs: dict[str, Any]) -> dict[str, Any]:
     """``kwargs`` with ``--briefs``; a :class:`UsageError` for ``--her`` or ``--briefs`` without a goal env."""
-    goal = "PrintingGoal" in str(args.env)
-    for flag, given in (("--her", args.her), ("--briefs", args.briefs is not None)):
-        if given and not goal:
-            raise UsageError(f"expected a goal env with {flag} (--env deepbuilder/PrintingGoal-v0 or "
-                             f"deepbuilder/PrintingGoalLocal-v0), got --env {args.env}")
+    if args.her and "Goal" not in str(args.env):
+        raise UsageError(f"expected a goal env with --her (--env deepbuilder/PrintingGoal-v0, "
+                         f"deepbuilder/BlockStackingGoal-v0 or their Local ids), got --env {args.env}")
+    if args.briefs is not None and "PrintingGoal" not in str(args.env):
+        raise UsageError(f"expected a goal env with --briefs (--env deepbuilder/PrintingGoal-v0 or "
+                         f"deepbuilder/PrintingGoalLocal-v0), got --env {args.env}")
     if args.briefs is not None:
         from agent.briefs import BriefError, select
 
@@ -193,7 +194,8 @@ def add_parser(sub: Any) -> None:
     add_target_entropy(t)
     t.add_argument("--device", default="cpu", help="torch device of the sb3 backend")
     t.add_argument("--her", action="store_true", help="Hindsight Experience Replay (SB3's HerReplayBuffer, future "
-                   "goals, 4 per transition) on a goal env (--env deepbuilder/PrintingGoal-v0 or its Local id)")
+                   "goals, 4 per transition) on a goal env (--env deepbuilder/PrintingGoal-v0, "
+                   "deepbuilder/BlockStackingGoal-v0 or their Local ids)")
     t.add_argument("--briefs", default=None, help="a goal env's briefs: library names, families, splits or "
                    "split:family, comma-separated (e.g. train:column,train:canopy) (default: the env's, train:column)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar of plays")

@@ -7,6 +7,9 @@
   two ways (:mod:`agent.envs.printing`).
 * ``deepbuilder/PrintingGoal-v0`` / ``deepbuilder/PrintingGoalLocal-v0``: case B built to a brief, in Gymnasium's
   goal convention (``Dict`` observation, ``compute_reward``; :mod:`agent.envs.goal_printing`), the same two ways.
+* ``deepbuilder/BlockStackingGoal-v0`` / ``deepbuilder/BlockStackingGoalLocal-v0``: case A built to a goal (a stack
+  of N blocks whose top stands at a point), in the same convention (:mod:`agent.envs.goal_stacking`), the same two
+  ways.
 
 Tests run ``check_env`` and a seeded replay over :data:`ENV_IDS`.
 """
@@ -50,6 +53,14 @@ ENVS: tuple[EnvSpec, ...] = (
         needs_manager=True,
     ),
     EnvSpec("deepbuilder/PrintingGoalLocal-v0", "agent.envs.goal_printing:PrintingGoalEnv", {"backend": "local"}),
+    EnvSpec(
+        "deepbuilder/BlockStackingGoal-v0",
+        "agent.envs.goal_stacking:BlockStackingGoalEnv",
+        {"backend": "http", "manager_url": "http://127.0.0.1:8000"},
+        needs_manager=True,
+    ),
+    EnvSpec("deepbuilder/BlockStackingGoalLocal-v0", "agent.envs.goal_stacking:BlockStackingGoalEnv",
+            {"backend": "local"}),
 )
 ENV_IDS: tuple[str, ...] = tuple(e.id for e in ENVS)
 

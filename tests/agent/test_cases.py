@@ -40,6 +40,7 @@ def test_case_of_every_env_id() -> None:
         "deepbuilder/BlockStacking-v0": "a", "deepbuilder/BlockStackingLocal-v0": "a",
         "deepbuilder/Printing-v0": "b", "deepbuilder/PrintingLocal-v0": "b",
         "deepbuilder/PrintingGoal-v0": "b", "deepbuilder/PrintingGoalLocal-v0": "b",
+        "deepbuilder/BlockStackingGoal-v0": "a", "deepbuilder/BlockStackingGoalLocal-v0": "a",
     }
     for case in (CASE_A, CASE_B):
         assert set(case.env_ids) <= set(ENV_IDS) and all(case_of(i) is case for i in case.env_ids)
@@ -218,6 +219,9 @@ def test_cli_picks_the_cases_env(tmp_path: Path) -> None:
     assert env_of("eval", "--random") == "deepbuilder/BlockStacking-v0"
     assert env_of("precollect", "--case", "a") == "deepbuilder/BlockStacking-v0"
     assert env_of("train", "--env", "deepbuilder/Printing-v0", "--local") == "deepbuilder/PrintingLocal-v0"
+    assert env_of("train", "--env", "deepbuilder/PrintingGoal-v0", "--local") == "deepbuilder/PrintingGoalLocal-v0"
+    assert env_of("train", "--env", "deepbuilder/BlockStackingGoal-v0", "--local") == \
+        "deepbuilder/BlockStackingGoalLocal-v0"
     assert env_of("train", "--env", "deepbuilder/PrintingLocal-v0", "--case", "b") == "deepbuilder/PrintingLocal-v0"
     with pytest.raises(SystemExit, match="expected --env of case a with --case a"):
         env_of("train", "--env", "deepbuilder/Printing-v0", "--case", "a")

@@ -21,8 +21,8 @@ from agent.envs.block_stacking import BlockStackingEnv
 from tests.agent.conftest import TOKEN
 from tests.support.poses import SOURCE_ACTION, action_at
 
-#: case A's ids (the others are case B's, tested in test_printing_env.py)
-CASE_A_IDS = tuple(i for i in ENV_IDS if "BlockStacking" in i)
+#: case A's ids (the others are case B's, tested in test_printing_env.py; the goal ids: test_goal_stacking.py)
+CASE_A_IDS = tuple(i for i in ENV_IDS if "BlockStacking" in i and "Goal" not in i)
 
 #: fixed actions: random ones (most collide at P1)
 ACTIONS = np.random.default_rng(7).uniform(-1, 1, size=(6, 6)).astype(np.float32)
@@ -63,9 +63,10 @@ def replay(env: gym.Env, seed: int, actions: np.ndarray) -> tuple[list[Any], lis
 def test_one_list_of_ids() -> None:
     assert ENV_IDS == ("deepbuilder/BlockStacking-v0", "deepbuilder/BlockStackingLocal-v0",
                        "deepbuilder/Printing-v0", "deepbuilder/PrintingLocal-v0",
-                       "deepbuilder/PrintingGoal-v0", "deepbuilder/PrintingGoalLocal-v0")
+                       "deepbuilder/PrintingGoal-v0", "deepbuilder/PrintingGoalLocal-v0",
+                       "deepbuilder/BlockStackingGoal-v0", "deepbuilder/BlockStackingGoalLocal-v0")
     assert all(i in gym.registry for i in ENV_IDS)
-    assert [e.needs_manager for e in ENVS] == [True, False, True, False, True, False]
+    assert [e.needs_manager for e in ENVS] == [True, False, True, False, True, False, True, False]
 
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
