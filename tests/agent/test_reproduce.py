@@ -103,10 +103,13 @@ def test_a_run_stopped_before_its_first_checkpoint_starts_anew(plan: tuple[Repro
 
 
 def test_other_settings_are_refused(plan: tuple[ReproduceConfig, dict]) -> None:
+    """Another setting would mix two experiments in one folder; fewer plays than the plan's would drop runs' plays
+    (more plays grow the plan: test_a_plan_grows_by_plays_...)."""
     cfg, _ = plan
-    other = ReproduceConfig(**{**cfg.__dict__, "plays": 3})
-    with pytest.raises(ValueError, match="plays"):
-        reproduce(other, progress=False)
+    for change, match in (({"eval_episodes": 3}, "eval_episodes"), ({"plays": 1}, "fewer may not"),
+                          ({"plays": 3, "learning_rate": 1e-4}, "learning_rate")):
+        with pytest.raises(ValueError, match=match):
+            reproduce(ReproduceConfig(**{**cfg.__dict__, **change}), progress=False)
 
 
 def test_interval_median_and_iqm() -> None:
