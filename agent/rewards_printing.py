@@ -351,15 +351,16 @@ def _bounded(terms: PrintRewardTerms) -> PrintRewardTerms:
 
 
 def _shared_terms(info: PrintStepInfo, p: PrintRewardParams, w_prox: float, w_print: float
-                  ) -> tuple[bool, float, float, float, float]:
-    """What both presets pay a collision-free pose: (printable, proximity, printability, f_distance, f_tilt)."""
+                  ) -> tuple[bool, float, float, float, float, float]:
+    """What both presets pay a collision-free pose: (printable, proximity, printability, f_distance, f_tilt, and
+    the share of the print that pays, :func:`field_share`; 0 without a print)."""
     prox_ratio, fd, ft = proximity_factor(info, p)
     printable = counts_as_printable(info, p)
     inside = field_share(info, p) if printable else 0.0
     proximity = w_prox * prox_ratio * (inside if p.proximity_when == "printable" else 1.0) \
         if printable or p.proximity_when == "free" else 0.0
     printability = w_print * _clip01(info.printability_ratio) * inside
-    return printable, proximity, printability, fd, ft
+    return printable, proximity, printability, fd, ft, inside
 
 
 def field_share(info: PrintStepInfo, p: PrintRewardParams = PAPER) -> float:
@@ -374,7 +375,7 @@ def field_share(info: PrintStepInfo, p: PrintRewardParams = PAPER) -> float:
 def _paper(info: PrintStepInfo, p: PrintRewardParams) -> PrintRewardTerms:
     if info.collided:
         return PrintRewardTerms(total=0.0)
-    printable, proximity, printability, fd, ft = _shared_terms(info, p, p.w_prox, p.w_print)
+    printable, proximity, printability, fd, ft, inside = _shared_terms(info, p, p.w_prox, p.w_print)
     f_struct = structure_ratio(info, p) if printable else 0.0
     if not printable:
         f_def = 0.0
@@ -382,7 +383,7 @@ def _paper(info: PrintStepInfo, p: PrintRewardParams) -> PrintRewardTerms:
         f_def = fe_factor(info, p)
     else:
         f_def = deformation_factor(info.displacement_mean, p)
-    structure = p.w_struct * f_struct * f_def * field_share(info, p)
+    structure = p.w_struct * f_struct * f_def * inside
     return PrintRewardTerms(
         total=proximity + printability + structure,
         proximity=proximity,
@@ -400,9 +401,9 @@ def _original(info: PrintStepInfo, p: PrintRewardParams) -> PrintRewardTerms:
     stage = collision_stage(info, p)
     if info.collided:
         return PrintRewardTerms(total=stage, stage=stage)
-    printable, proximity, printability, fd, ft = _shared_terms(info, p, p.orig_w_prox, p.orig_w_print)
+    printable, proximity, printability, fd, ft, inside = _shared_terms(info, p, p.orig_w_prox, p.orig_w_print)
     g = original_growth(info, p) if printable else 0.0
-    structure = p.orig_w_struct * g * field_share(info, p)
+    structure = p.orig_w_struct * g * inside
     return PrintRewardTerms(
         total=stage + proximity + printability + structure,
         stage=stage,
