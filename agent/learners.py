@@ -36,11 +36,27 @@ def check(backend: str, algo: str) -> None:
         )
 
 
-def algo_class(backend: str, algo: str) -> Any:
+def check_mean_reg(backend: str, algo: str, coef: float) -> None:
+    """Raise ``ValueError`` unless ``coef`` is 0, or > 0 with sbx's SAC (the only learner with the term)."""
+    if not coef >= 0 or coef == float("inf"):
+        raise ValueError(f"expected a mean regularisation coefficient >= 0 (e.g. 1e-3), got {coef}")
+    if coef and (backend, algo) != ("sbx", "sac"):
+        raise ValueError(f"expected backend sbx and algo sac with a mean regularisation (its actor loss term is "
+                         f"built on sbx's SAC), got backend {backend!r} and algo {algo!r}")
+
+
+def algo_class(backend: str, algo: str, mean_reg: float = 0.0) -> Any:
     """The class of ``algo`` in ``backend``, an ``OffPolicyAlgorithm`` (its ``load`` reads a saved ``model.zip``).
 
-    Typed ``Any``: the constructors differ (policy_delay, top_quantiles_to_drop_per_net, no tau for CrossQ)."""
+    ``mean_reg`` > 0: sbx's SAC with the actor's pre-tanh mean penalised (:mod:`agent.mean_reg`); the other
+    learners have no such term (``ValueError``). Typed ``Any``: the constructors differ (policy_delay,
+    top_quantiles_to_drop_per_net, no tau for CrossQ)."""
     check(backend, algo)
+    check_mean_reg(backend, algo, mean_reg)
+    if mean_reg:
+        from agent.mean_reg import mean_regularised_sac
+
+        return mean_regularised_sac(float(mean_reg))
     if backend == "sb3":
         from stable_baselines3 import SAC, TD3
 

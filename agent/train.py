@@ -108,6 +108,10 @@ class TrainConfig:
     #: or a column on a block collapses, and the learner drifts toward what survives its own noise
     #: (bench/case_a_noise.py)
     sac_target_entropy_per_dim: float | None = None
+    #: SAC (sbx): the actor's pre-tanh mean penalised by this times mean(mu^2) in its loss (0: none, SB3's and sbx's;
+    #: Haarnoja et al.'s code: 1e-3), so that a mean driven past the action box's bound, where tanh's gradient
+    #: vanishes, is pulled back (agent.mean_reg)
+    sac_mean_reg: float = 0.0
     td3_action_noise: float = 0.1
     td3_policy_delay: int = 2
     td3_target_policy_noise: float = 0.2
@@ -190,7 +194,7 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
         "device": cfg.device,
         "verbose": 0,
     }
-    cls = learners.algo_class(cfg.backend, cfg.algo)
+    cls = learners.algo_class(cfg.backend, cfg.algo, cfg.sac_mean_reg)
     policy = "MlpPolicy"
     if isinstance(venv.observation_space, gym_spaces.Dict):  # a goal env: observation and goals side by side
         policy = "MultiInputPolicy"
@@ -288,7 +292,8 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
         venv = make_vec_env(cfg.env_id, cfg.n_envs, cfg.env_kwargs, session=cfg.session, seed=cfg.seed)
     try:
         if resume:
-            model = learners.algo_class(cfg.backend, cfg.algo).load(ckpt / "model.zip", env=venv, device=cfg.device)
+            cls = learners.algo_class(cfg.backend, cfg.algo, cfg.sac_mean_reg)
+            model = cls.load(ckpt / "model.zip", env=venv, device=cfg.device)
             if (ckpt / "replay_buffer.pkl").exists():  # a HerReplayBuffer takes the env back here (SB3)
                 model.load_replay_buffer(ckpt / "replay_buffer.pkl")
             logger.info("resuming %s at play %d (%d actions)", run_dir, start_play, model.num_timesteps)

@@ -146,6 +146,14 @@ def add_target_entropy(p: argparse.ArgumentParser) -> None:
                    "SB3's -1; lower, e.g. -3, keeps the policy narrower, as placing on a block or a stack needs)")
 
 
+def add_mean_reg(p: argparse.ArgumentParser) -> None:
+    """``--mean-reg`` (train and reproduce): SAC's (sbx) pre-tanh mean penalised in the actor loss."""
+    p.add_argument("--mean-reg", type=float, default=None, metavar="COEF",
+                   help="SAC with --backend sbx: add COEF * mean(mu^2) of the policy's pre-tanh mean to the actor "
+                   "loss, so that a mean driven past the action box's bound (where tanh's gradient vanishes and the "
+                   "policy stays) is pulled back; Haarnoja et al.'s original code used 1e-3 (default: 0, none)")
+
+
 def env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_option: bool = True) -> None:
     g = p.add_argument_group("environment")
     ids = "; ".join(f"case {c.name}: {c.manager_env} / {c.local_env}" for c in cases.CASES.values())

@@ -7,8 +7,17 @@ import json
 from pathlib import Path
 from typing import Any
 
-from agent import cases
-from agent.cli.common import LOCAL_ENV, Formatter, add_target_entropy, env_args, env_kwargs, reachable
+from agent import cases, learners
+from agent.cli.common import (
+    LOCAL_ENV,
+    Formatter,
+    UsageError,
+    add_mean_reg,
+    add_target_entropy,
+    env_args,
+    env_kwargs,
+    reachable,
+)
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
@@ -28,6 +37,12 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     utd = args.gradient_steps_per_action
     if utd is not None and not 0 < utd <= 20:
         raise SystemExit(f"expected --gradient-steps-per-action in (0, 20], got {utd}")
+    mean_reg = args.mean_reg or 0.0
+    try:
+        if mean_reg:  # a SAC term: the plan's other algorithms train without it
+            learners.check_mean_reg(args.backend, "sac" if "sac" in args.algos else args.algos[0], mean_reg)
+    except ValueError as exc:
+        raise UsageError(f"deepbuilder reproduce: {exc}") from None
     cfg = ReproduceConfig(
         out=args.out or f"runs/reproduce-{args.case}", seeds=args.seeds, first_seed=args.first_seed,
         algos=list(args.algos), backend=args.backend, plays=args.plays,
@@ -40,6 +55,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         buffer_per_seed=args.buffer_per_seed,
         sac_ent_coef=args.ent_coef,
         sac_target_entropy_per_dim=args.target_entropy,
+        sac_mean_reg=mean_reg,
         select_episodes=args.select_episodes,
         best_constant=args.best_constant,
         learning_rate=args.lr,
@@ -108,6 +124,7 @@ def add_parser(sub: Any) -> None:
     r.add_argument("--ent-coef", default="auto", help="SAC's entropy coefficient: auto (the paper's), auto_0.1 or a "
                    "fixed number")
     add_target_entropy(r)
+    add_mean_reg(r)
     r.add_argument("--select-episodes", type=int, default=0,
                    help="checkpoint selection: at every evaluation also this many episodes on validation seeds; "
                    "best.json names the model best on them (kept in snapshots/), and the report adds its held-out "

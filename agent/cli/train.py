@@ -9,7 +9,15 @@ from typing import Any, cast
 
 from agent import cases
 from agent.cli.cluster import add_train_cluster_args, cluster_config, join_cluster
-from agent.cli.common import Formatter, UsageError, add_target_entropy, env_args, env_kwargs, reachable
+from agent.cli.common import (
+    Formatter,
+    UsageError,
+    add_mean_reg,
+    add_target_entropy,
+    env_args,
+    env_kwargs,
+    reachable,
+)
 
 
 def cmd_train(args: argparse.Namespace) -> int:
@@ -40,7 +48,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                 raise SystemExit(
                     f"expected --{name} {getattr(cfg, name)} (or none) to resume {run_dir}, got --{name} {given}"
                 )
-        for flag, name in (("lr", "learning_rate"), ("gamma", "gamma"), ("batch_size", "batch_size"), ("tau", "tau")):
+        for flag, name in (("lr", "learning_rate"), ("gamma", "gamma"), ("batch_size", "batch_size"), ("tau", "tau"),
+                           ("mean_reg", "sac_mean_reg")):
             given = getattr(args, flag)
             if given is not None and given != getattr(cfg, name):
                 raise SystemExit(f"expected --{flag.replace('_', '-')} {getattr(cfg, name)} (or none) to resume "
@@ -59,8 +68,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         algo, backend = args.algo or "sac", args.backend or "sb3"
         try:
             learners.check(backend, algo)
+            learners.check_mean_reg(backend, algo, args.mean_reg or 0.0)
         except ValueError as exc:
-            raise SystemExit(f"deepbuilder train: {exc}") from None
+            raise UsageError(f"deepbuilder train: {exc}") from None
         kwargs = goal_kwargs(args, env_kwargs(args) if args.cluster else reachable(env_kwargs(args)))
         cfg = TrainConfig(
             algo=cast(Algo, algo),
@@ -86,6 +96,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             tau=args.tau,
             sac_ent_coef=args.ent_coef,
             sac_target_entropy_per_dim=args.target_entropy,
+            sac_mean_reg=args.mean_reg or 0.0,
             device=args.device,
             progress_bar=not args.no_progress,
         )
@@ -192,6 +203,7 @@ def add_parser(sub: Any) -> None:
     t.add_argument("--ent-coef", default="auto", help="SAC/TQC/CrossQ entropy coefficient: auto (learned from 1.0; "
                    "the paper's), auto_0.1 (learned from 0.1) or a fixed number")
     add_target_entropy(t)
+    add_mean_reg(t)
     t.add_argument("--device", default="cpu", help="torch device of the sb3 backend")
     t.add_argument("--her", action="store_true", help="Hindsight Experience Replay (SB3's HerReplayBuffer, future "
                    "goals, 4 per transition) on a goal env (--env deepbuilder/PrintingGoal-v0, "

@@ -56,6 +56,9 @@ def _one_line_error(code: int, out: str, err: str, *needles: str) -> str:
                                                                  "screenshots"]),
     (["train", "--local", "--case", "b", "--config", '{"encoder": "cp5"}'], ["'encoder'", "'cp5'"]),
     (["execute", "--random", "--config", "[1]"], ["--config", "JSON object", "a list"]),
+    (["train", "--local", "--mean-reg", "1e-3"], ["backend sbx and algo sac", "backend 'sb3'"]),
+    (["train", "--local", "--backend", "sbx", "--mean-reg", "-1"], ["coefficient >= 0", "-1"]),
+    (["reproduce", "case-a", "--algos", "td3", "--backend", "sbx", "--mean-reg", "1e-3"], ["algo 'td3'"]),
 ])
 def test_a_mistake_is_one_line_and_exit_2(tmp_path: Path, args: list[str], needles: list[str]) -> None:
     code, out, err, _ = _run(args, tmp_path)

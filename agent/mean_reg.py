@@ -1,0 +1,69 @@
+"""SAC (sbx) with the squashed Gaussian's pre-tanh mean penalised in the actor loss (``--mean-reg``).
+
+Why: a SAC actor outputs ``tanh(u)``, ``u ~ N(mu(s), sigma(s))``. Where the critic's gradient points past the
+action box's bound the mean ``mu`` grows without limit; ``tanh'(mu)`` then goes to zero and with it every gradient
+that could bring the policy back. Case A's learners (issue 30) end there: the final models of four of five seeds
+sat at the box's corner (x, y, clearance, lean and yaw all beyond +-0.9), three of them dropping every block just
+off the play field, where nothing stacks (``bench/action_saturation.py``). Haarnoja et al.'s original SAC code
+(``haarnoja/sac``, ``GaussianPolicy(reg=1e-3)``: the Gaussian's parameters regularised) had such a term; SB3 and
+sbx dropped it. Here the actor loss is
+
+    E[ alpha * log pi(a | s) - min_i Q_i(s, a) ] + coef * mean(mu(s)^2)
+
+over the batch and the action values (``coef`` 0 is SB3's / sbx's SAC). Only the mean is penalised: the entropy
+coefficient already governs sigma toward the target entropy.
+
+This module imports jax; :func:`agent.learners.algo_class` imports it only when a coefficient is asked for.
+"""
+
+from __future__ import annotations
+
+from functools import cache, partial
+from typing import Any
+
+import flax
+import jax
+import jax.numpy as jnp
+from sbx import SAC
+
+
+@partial(jax.jit, static_argnames=["coef"])
+def _update_actor(actor_state: Any, qf_state: Any, ent_coef_state: Any, observations: jax.Array, key: jax.Array,
+                  coef: float) -> tuple[Any, Any, jax.Array, jax.Array, jax.Array]:
+    """One actor step of SAC's loss plus ``coef * mean(mu^2)``; returns what sbx's ``SAC.update_actor`` returns."""
+    key, dropout_key, noise_key = jax.random.split(key, 3)
+
+    def loss(params: flax.core.FrozenDict) -> tuple[jax.Array, jax.Array]:
+        dist = actor_state.apply_fn(params, observations)
+        actions = dist.sample(seed=noise_key)
+        log_prob = dist.log_prob(actions).reshape(-1, 1)
+        q = jnp.min(qf_state.apply_fn(qf_state.params, observations, actions, rngs={"dropout": dropout_key}),
+                    axis=0)
+        alpha = ent_coef_state.apply_fn({"params": ent_coef_state.params})
+        mu = dist.distribution.mode()  # the pre-tanh mean (sbx's TanhTransformedDistribution)
+        return (alpha * log_prob - q).mean() + coef * jnp.mean(mu ** 2), -log_prob.mean()
+
+    (value, entropy), grads = jax.value_and_grad(loss, has_aux=True)(actor_state.params)
+    return actor_state.apply_gradients(grads=grads), qf_state, value, key, entropy
+
+
+@cache
+def mean_regularised_sac(coef: float) -> type[SAC]:
+    """sbx's SAC with the actor loss above (one class per coefficient: the coefficient is a compile-time constant
+    of the jitted update). ``coef`` must be > 0."""
+    if not coef > 0:
+        raise ValueError(f"expected a mean regularisation coefficient > 0, got {coef}")
+
+    class MeanRegularisedSAC(SAC):
+        mean_reg = coef
+
+        @classmethod
+        def update_actor_and_temperature(cls, actor_state: Any, qf_state: Any, ent_coef_state: Any,
+                                         observations: jax.Array, target_entropy: Any, key: jax.Array) -> Any:
+            actor_state, qf_state, actor_loss, key, entropy = _update_actor(
+                actor_state, qf_state, ent_coef_state, observations, key, coef)
+            ent_coef_state, ent_coef_loss = cls.update_temperature(target_entropy, ent_coef_state, entropy)
+            return actor_state, qf_state, ent_coef_state, actor_loss, ent_coef_loss, key
+
+    MeanRegularisedSAC.__name__ = MeanRegularisedSAC.__qualname__ = f"MeanRegularisedSAC_{coef:g}"
+    return MeanRegularisedSAC
