@@ -55,7 +55,7 @@ def load() -> ctypes.CDLL | None:
     lib.sdf_parity.restype = None
     lib.sdf_column_tops.argtypes = [_D, ctypes.c_long, _D, _D, _L, ctypes.c_double, ctypes.c_double, _D]
     lib.sdf_column_tops.restype = None
-    lib.sdf_remap.argtypes = [ctypes.c_long, _L, _L, _L, _D, _D, _D, _L, _D, _L, _U8, _L]
+    lib.sdf_remap.argtypes = [ctypes.c_long, _L, _L, _L, _D, _D, _D, _L, ctypes.c_double, _D, _L, _U8, _L]
     lib.sdf_remap.restype = None
     lib.sdf_band_ids.argtypes = [_D, _D, _L, ctypes.c_long, _D, _D, _L, ctypes.c_double, ctypes.c_int, _D, _L, _U8]
     lib.sdf_band_ids.restype = None
@@ -63,18 +63,36 @@ def load() -> ctypes.CDLL | None:
     lib.sdf_propagate.restype = ctypes.c_long
     lib.sdf_signed_update.argtypes = [ctypes.c_long, ctypes.c_int, _D, _U8, _U8, _U8, _F]
     lib.sdf_signed_update.restype = None
+    lib.sdf_parity_count.argtypes = [_D, _L, ctypes.c_long, _D, _D, _L, ctypes.c_double, ctypes.c_double, _I, _U8]
+    lib.sdf_parity_count.restype = None
+    lib.sdf_parity_flip.argtypes = [_L, _I, _U8, _U8]
+    lib.sdf_parity_flip.restype = None
+    lib.sdf_tband.argtypes = [_D, _D, _L, ctypes.c_long, _D, _D, _L, ctypes.c_double, ctypes.c_int, ctypes.c_int, _D,
+                              _L, _U8]
+    lib.sdf_tband.restype = None
+    lib.sdf_tsigned_update.argtypes = [ctypes.c_long, ctypes.c_int, ctypes.c_double, _D, _U8, _U8, _U8, _F]
+    lib.sdf_tsigned_update.restype = None
+    lib.sdf_touching.argtypes = [_D, ctypes.c_long, _D, _D, _L, ctypes.c_double, _U8, ctypes.c_int, _U8, _L]
+    lib.sdf_touching.restype = ctypes.c_long
     _lib = lib
     return lib
 
 
-def triangle_records(tri: np.ndarray) -> np.ndarray:
+def triangle_records(tri: np.ndarray, sliver: float = 0.0) -> np.ndarray:
     """The kernel's per-triangle record of ``tri : (m, 3, 3)`` -> ``(m * 16,)`` float64: a, ab = b - a, ac = c - a,
-    the unit normal (zero for a degenerate triangle), ab.ab, ab.ac, ac.ac and normal.a (``TREC`` in the C)."""
+    the unit normal (zero for a degenerate triangle, whose distance the kernel takes to its nearest edge), ab.ab,
+    ab.ac, ac.ac and normal.a (``TREC`` in the C). Degenerate: no area, or with ``sliver`` > 0 twice the area at most
+    ``sliver`` times the longest edge squared (a sliver, whose normal is rounding: Ericson's regions misplace points
+    near it, by up to 0.02 mm in the printing scene's meshes)."""
     tri = np.asarray(tri, dtype=np.float64)
     a, ab, ac = tri[:, 0], tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
     cross = np.cross(ab, ac)
     norm = np.linalg.norm(cross, axis=1, keepdims=True)
     degenerate = norm[:, 0] <= 1e-300
+    if sliver > 0:
+        bc = ac - ab
+        longest = np.max([np.einsum("ij,ij->i", e, e) for e in (ab, ac, bc)], axis=0)
+        degenerate |= norm[:, 0] <= sliver * longest
     n = np.where(degenerate[:, None], 0.0, cross / np.where(degenerate[:, None], 1.0, norm))
     dots = np.column_stack([np.einsum("ij,ij->i", ab, ab), np.einsum("ij,ij->i", ab, ac),
                             np.einsum("ij,ij->i", ac, ac), np.einsum("ij,ij->i", n, a)])

@@ -30,6 +30,18 @@ distances to real triangles, so never below the exact one): see ``tests/geometry
 An update that drops more than ``max_share`` of the table, resets more than ``max_reset`` of the voxels, or leaves a
 voxel unreached, computes the SDF whole
 (``stats["path"] == "full"``). Values: float32 metres, negative inside, ``grid.shape``, as :func:`state_sdf` gives.
+
+**Truncated** (``truncation`` t, m: for an encoder that reads the SDF clamped to +-t, such as the shipped CAE-144): the
+band is t wide and is all there is. Every voxel starts at t^2 (no triangle nearer than t) and keeps the nearest
+triangle nearer than t, which its band finds exactly (a triangle within t of a voxel has it in its band), so steps 1-3
+and 5 as above and no propagation: the values are the exact distance clamped, ``clip(d, -t, t)``, everywhere, and so
+those of the whole SDF clamped wherever that holds the nearest triangle; where its propagation (beyond 1.5 voxels)
+found a farther one, it differs by that error (tests/geometry_service/test_sdf_truncated.py). The kernel visits, of
+each triangle's box, only the voxels that may lie within t of it (the same values as the whole box, bit for bit), and
+takes slivers (``SDF_SLIVER_TOL``) as their edges. The sign is the parity as always; the far field is never computed.
+
+Both: the parity after an update is the last one flipped by the crossings of the dropped and the added triangles (a sum
+mod 2 over triangles: the same as computed whole).
 """
 
 from __future__ import annotations
@@ -47,6 +59,7 @@ from geometry_service.lib.tolerances import (
     SDF_BAND_VOXELS,
     SDF_INCREMENTAL_MAX_RESET,
     SDF_INCREMENTAL_MAX_SHARE,
+    SDF_SLIVER_TOL,
     SDF_SWEEP_ROUNDS,
 )
 
@@ -124,16 +137,27 @@ def _touching(tri: np.ndarray, mask: np.ndarray, grid: Grid, pad: float, cell: i
 
 class IncrementalSDF:
     """The SDF of a closed mesh on ``grid`` (see the module doc): :meth:`full` computes it whole (the values of
-    :func:`mesh_sdf_grid`, as float32), :meth:`update` from the last one. Needs the C kernel."""
+    :func:`mesh_sdf_grid`, as float32; with ``truncation``, the exact SDF clamped to +-truncation), :meth:`update` from
+    the last one. Needs the C kernel."""
 
     def __init__(self, grid: Grid, band_voxels: float = SDF_BAND_VOXELS,
-                 max_share: float = SDF_INCREMENTAL_MAX_SHARE, max_reset: float = SDF_INCREMENTAL_MAX_RESET) -> None:
+                 max_share: float = SDF_INCREMENTAL_MAX_SHARE, max_reset: float = SDF_INCREMENTAL_MAX_RESET,
+                 truncation: float | None = None) -> None:
         lib = _native.load()
         if lib is None:
             raise GeometryInputError("expected the SDF's C kernel for the incremental SDF, got no C compiler")
+        if truncation is not None and not (np.isfinite(truncation) and truncation > 0):
+            raise GeometryInputError(f"expected a positive finite truncation (m) or None, got {truncation}")
         self._lib = lib
         self.grid = grid
-        self.band = float(band_voxels * grid.spacing.max())
+        #: the clamp (m) of a truncated SDF (see the module doc), None for the whole SDF
+        self.truncation = None if truncation is None else float(truncation)
+        # the exact band: the truncation itself for the truncated SDF (exact wherever it is not clamped)
+        self.band = float(band_voxels * grid.spacing.max()) if truncation is None else float(truncation)
+        self._reset_d2 = np.inf if truncation is None else self.band * self.band
+        #: the truncated band visits only the voxels that may lie within it of a triangle (False: the whole voxel boxes,
+        #: the same values; for the tests)
+        self.trim = True
         self.max_share, self.max_reset = float(max_share), float(max_reset)
         self._o = np.ascontiguousarray(grid.bounds[0], dtype=np.float64)
         self._h = np.ascontiguousarray(grid.spacing, dtype=np.float64)
@@ -156,12 +180,21 @@ class IncrementalSDF:
         t0 = time.perf_counter()
         self.valid = False
         tri = np.ascontiguousarray(np.asarray(vertices, dtype=np.float64)[np.asarray(faces, dtype=np.int64)])
-        d2, best, rec = _native.band_and_sweep(tri, self._o, self._h, self.grid.shape, self.band, SDF_SWEEP_ROUNDS)
-        if np.isinf(d2).any():  # no voxel in the band: the full path raises its error
-            mesh_sdf_grid(vertices, faces, self.grid)
+        if self.truncation is not None:  # the band alone, from the clamp: exact there, nothing propagated beyond
+            rec = self._records(tri)
+            d2 = np.full(self.n, self._reset_d2)
+            best = np.full(self.n, -1, dtype=np.int64)
+            ids = np.arange(len(tri), dtype=np.int64)
+            self._lib.sdf_tband(tri.reshape(-1), rec, ids, len(ids), self._o, self._h, self._s, self.band, 0,
+                                int(self.trim), d2, best, np.zeros(self.n, dtype=np.uint8))
+        else:
+            d2, best, rec = _native.band_and_sweep(tri, self._o, self._h, self.grid.shape, self.band,
+                                                   SDF_SWEEP_ROUNDS)
+            if np.isinf(d2).any():  # no voxel in the band: the full path raises its error
+                mesh_sdf_grid(vertices, faces, self.grid)
         self.tri, self.rec, self.d2, self.best = tri, rec.reshape(-1, _native.TREC), d2, best
         self.keys = triangle_keys(vertices, faces)
-        self._sign(tri, None)
+        self._sign_all(tri)
         self.valid = True
         self.stats = {"path": "full", "seconds": time.perf_counter() - t0, "triangles": float(len(tri))}
         return self._out.reshape(self.grid.shape).copy()
@@ -192,7 +225,7 @@ class IncrementalSDF:
         remap = np.full(len(self.tri), -1, dtype=np.int64)
         remap[kept] = np.arange(len(kept))
         added = np.ascontiguousarray(new[take])
-        added_rec = _native.triangle_records(added).reshape(-1, _native.TREC)
+        added_rec = self._records(added).reshape(-1, _native.TREC)
         tri = np.ascontiguousarray(np.concatenate([self.tri[kept], added]))
         rec = np.ascontiguousarray(np.concatenate([self.rec[kept], added_rec]))
         start, cands = _replacements(self.rec, self.tri, ~keep, added, added_rec, len(kept))
@@ -200,7 +233,7 @@ class IncrementalSDF:
         flat_rec = rec.reshape(-1)
         mark = np.zeros(self.n, dtype=np.uint8)
         last = np.full(len(self.tri), -1, dtype=np.int64)
-        lib.sdf_remap(self.n, remap, start, cands, flat_rec, o, h, s, d2, best, mark, last)
+        lib.sdf_remap(self.n, remap, start, cands, flat_rec, o, h, s, self._reset_d2, d2, best, mark, last)
         resets = int(np.count_nonzero(mark & 1))
         if resets > self.max_reset * self.n:  # most voxels lost their triangle: the sweeps are cheaper
             out = self.full(vertices, faces)
@@ -209,20 +242,22 @@ class IncrementalSDF:
         t1 = time.perf_counter()
         flat = tri.reshape(-1)
         ids = np.arange(len(kept), len(tri), dtype=np.int64)
-        lib.sdf_band_ids(flat, flat_rec, ids, len(ids), o, h, s, self.band, 0, d2, best, mark)
+        self._band(flat, flat_rec, ids, 0, mark)
         # the kept triangles whose band holds a reset voxel (only they can be nearest to one there)
-        near = _touching(tri[: len(kept)], (mark & 1).astype(bool).reshape(self.grid.shape), self.grid, self.band)
-        lib.sdf_band_ids(flat, flat_rec, near, len(near), o, h, s, self.band, 1, d2, best, mark)
+        near = self._touching(tri[: len(kept)], mark)
+        self._band(flat, flat_rec, near, 1, mark)
         t2 = time.perf_counter()
-        processed = lib.sdf_propagate(flat_rec, o, h, s, self.band, d2, best, mark, self._queue)
+        processed = 0
+        if self.truncation is None:  # the truncated SDF is exact from the band alone: nothing to propagate
+            processed = lib.sdf_propagate(flat_rec, o, h, s, self.band, d2, best, mark, self._queue)
         t3 = time.perf_counter()
         if processed < 0:
             out = self.full(vertices, faces)
             self.stats.update(reason="unreached")
             return out
         self.keys = [self.keys[i] for i in kept] + [k for k, t in zip(keys, take, strict=True) if t]
+        self._sign_change(self.tri, np.flatnonzero(~keep), tri, ids, mark)
         self.tri, self.rec = tri, rec
-        self._sign(tri, mark)
         self.valid = True
         self.stats = {"path": "incremental", "seconds": time.perf_counter() - t0, "dropped": float(dropped),
                       "added": float(n_added), "near": float(len(near)), "processed": float(processed),
@@ -238,12 +273,55 @@ class IncrementalSDF:
             setattr(new, key, value if key == "_lib" else copy.deepcopy(value, memo))
         return new
 
-    def _sign(self, tri: np.ndarray, mark: np.ndarray | None) -> None:
-        """The parity of ``tri : (m, 3, 3)`` and the signed float32 values: all (``mark`` None) or where the value or
-        the sign changed."""
+    def _band(self, tri: np.ndarray, rec: np.ndarray, ids: np.ndarray, only_dirty: int, mark: np.ndarray) -> None:
+        """The band of the table's triangles ``ids`` (flat ``tri``, ``rec``) into ``d2``, ``best``: over the voxels
+        marked reset only (``only_dirty``), improved ones marked 2."""
+        if self.truncation is None:
+            self._lib.sdf_band_ids(tri, rec, ids, len(ids), self._o, self._h, self._s, self.band, only_dirty, self.d2,
+                                   self.best, mark)
+        else:
+            self._lib.sdf_tband(tri, rec, ids, len(ids), self._o, self._h, self._s, self.band, only_dirty,
+                                int(self.trim), self.d2, self.best, mark)
+
+    def _touching(self, tri: np.ndarray, mark: np.ndarray, cell: int = 4) -> np.ndarray:
+        """:func:`_touching` of ``tri : (m, 3, 3)`` and the voxels marked reset (``mark & 1``) in C: the same set."""
+        blocks = np.empty(int(np.prod(-(-self._s // cell))), dtype=np.uint8)
+        ids = np.empty(len(tri), dtype=np.int64)
+        count = self._lib.sdf_touching(np.ascontiguousarray(tri).reshape(-1), len(tri), self._o, self._h, self._s,
+                                       self.band, mark, cell, blocks, ids)
+        return ids[:count]
+
+    def _records(self, tri: np.ndarray) -> np.ndarray:
+        """The kernel's records of ``tri : (m, 3, 3)``; the truncated SDF takes slivers as their edges (exact there)."""
+        return _native.triangle_records(tri, 0.0 if self.truncation is None else SDF_SLIVER_TOL)
+
+    def _sign_all(self, tri: np.ndarray) -> None:
+        """The parity of ``tri : (m, 3, 3)`` and every signed float32 value."""
         inside = _native.parity_inside(tri, self._o, self._h, self.grid.shape, _RAY_JITTER)
         assert inside is not None
-        ins = inside.view(np.uint8)
-        everything = mark is None
-        m = np.zeros(1, dtype=np.uint8) if mark is None else mark
-        self._lib.sdf_signed_update(self.n, int(everything), self.d2, ins, self._inside, m, self._out)
+        self._signed(1, inside.view(np.uint8), np.zeros(1, dtype=np.uint8))
+
+    def _sign_change(self, old: np.ndarray, dropped: np.ndarray, new: np.ndarray, added: np.ndarray,
+                     mark: np.ndarray) -> None:
+        """The parity after the triangles ``old[dropped]`` went and ``new[added]`` came (``(m, 3, 3)`` tables, int64
+        indices): the last parity flipped where their crossings below a voxel are odd in number (parity is a sum mod 2
+        over the triangles: the same as computed whole for the new table); the signed values where the value
+        (``mark & 3``) or the sign changed."""
+        nx, ny, nz = self.grid.shape
+        counts = np.zeros(nx * ny * (nz + 1), dtype=np.int32)
+        touched = np.zeros(nx * ny, dtype=np.uint8)
+        for tri, ids in ((old, dropped), (new, added)):
+            self._lib.sdf_parity_count(np.ascontiguousarray(tri).reshape(-1), np.ascontiguousarray(ids, dtype=np.int64),
+                                       len(ids), self._o, self._h, self._s, _RAY_JITTER[0], _RAY_JITTER[1], counts,
+                                       touched)
+        inside = self._inside.copy()
+        self._lib.sdf_parity_flip(self._s, counts, touched, inside)
+        self._signed(0, inside, mark)
+
+    def _signed(self, everything: int, inside: np.ndarray, mark: np.ndarray) -> None:
+        """The signed float32 values from the squared distances and ``inside : (n,)`` uint8: all (``everything``) or
+        where ``mark & 3`` or the sign changed; ``_inside`` takes ``inside``."""
+        if self.truncation is None:
+            self._lib.sdf_signed_update(self.n, everything, self.d2, inside, self._inside, mark, self._out)
+        else:
+            self._lib.sdf_tsigned_update(self.n, everything, self.band, self.d2, inside, self._inside, mark, self._out)

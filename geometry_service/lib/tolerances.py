@@ -107,6 +107,10 @@ SDF_INCREMENTAL_MAX_SHARE = 0.3
 #: ... and when more than this share of the voxels lost their triangle (segments the deformation moved: the updated
 #: SDF then costs what the sweeps do, bench/sdf_incremental.py).
 SDF_INCREMENTAL_MAX_RESET = 0.5
+#: The truncated SDF (lib/sdf_incremental.py with a truncation) takes a triangle whose doubled area is at most this
+#: times its longest edge squared (its height under 1e-9 of that edge) as its edges: Ericson's regions, which divide by
+#: the area, put points near such a sliver at its plane's distance, 0.015 mm off in the printing scene's meshes.
+SDF_SLIVER_TOL = 1e-9
 
 # -- finite-element analysis of a structure (lib/fe.py)
 #: Standard gravity (m/s^2): self-weight is density x this, along -z.

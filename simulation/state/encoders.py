@@ -104,6 +104,12 @@ class Encoder(ABC):
     #: False where the encoder reads the state mesh itself (:meth:`encode_mesh`), so that the scene computes no SDF
     needs_sdf: bool = True
 
+    @property
+    def truncation(self) -> float | None:
+        """The clamp (m) of the SDF the encoder reads: it reads ``clip(sdf, -truncation, truncation)`` and nothing of
+        the field beyond, so that the scene computes only the band (issue 34); None where it reads the whole SDF."""
+        return None
+
     @abstractmethod
     def encode(self, sdf: np.ndarray) -> np.ndarray:
         """``sdf : grid_shape`` (float, metres) -> ``(size,)`` float32."""

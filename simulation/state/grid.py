@@ -29,18 +29,24 @@ def state_sdf(vertices: np.ndarray, faces: np.ndarray, grid: Grid) -> np.ndarray
 class StateSDF:
     """The SDF of the printing scene's state on ``grid``, kept up to date between calls where the mesh changed
     (:class:`geometry_service.lib.sdf_incremental.IncrementalSDF`, issue 34) instead of computed whole: the same
-    values as :func:`state_sdf` in the band and in sign, beyond it the nearest triangle more often. Without the SDF's
-    C kernel every call is :func:`state_sdf`."""
+    values as :func:`state_sdf` in the band and in sign, beyond it the nearest triangle more often. With
+    ``truncation`` (m; an encoder that reads the SDF clamped, :attr:`simulation.state.encoders.Encoder.truncation`)
+    the SDF clamped to +-truncation, exact within it and computed only there (the far field never is): the values of
+    ``clip(state_sdf, -truncation, truncation)`` wherever :func:`state_sdf` holds the nearest triangle, else the exact
+    distance clamped. Without the SDF's C kernel every call is :func:`state_sdf` (clamped with a truncation)."""
 
-    def __init__(self, grid: Grid) -> None:
+    def __init__(self, grid: Grid, truncation: float | None = None) -> None:
         self.grid = grid
-        self._inc = IncrementalSDF(grid) if native.load() is not None else None
+        self.truncation = None if truncation is None else float(truncation)
+        self._inc = IncrementalSDF(grid, truncation=self.truncation) if native.load() is not None else None
 
     def __call__(self, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
         """The SDF of the state mesh (``vertices : (n, 3)``, ``faces : (m, 3)``) -> ``grid.shape`` float32, metres,
-        negative inside (the grid's diagonal everywhere for an empty mesh)."""
+        negative inside (the grid's diagonal everywhere for an empty mesh), clamped to +-truncation with one."""
         if self._inc is None or len(faces) == 0:
-            return state_sdf(vertices, faces, self.grid)
+            out = state_sdf(vertices, faces, self.grid)
+            t = self.truncation
+            return out if t is None else np.clip(out, -t, t)
         return self._inc.update(vertices, faces)
 
     @property

@@ -4,6 +4,8 @@ one moved a lot, a return to an earlier state."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+
 import manifold3d as m3d
 import numpy as np
 
@@ -39,6 +41,17 @@ def _mesh(parts: list[tuple[tuple[float, float, float], np.ndarray]]) -> tuple[n
     return from_manifold(solid)
 
 
+def deformed() -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
+    """``PARTS`` deformed: the last segment sags 0.2 mm, then another one moves 1 cm too: (the move, the mesh)."""
+    parts = list(PARTS)
+    for i, dx in ((5, 2e-4), (3, 0.01)):
+        size, frame = parts[i]
+        moved = frame.copy()
+        moved[:3, 3] += [dx, 0.0, -dx]
+        parts[i] = (size, moved)
+        yield (dx, *_mesh(parts))
+
+
 def _check(inc: IncrementalSDF, got: np.ndarray, v: np.ndarray, f: np.ndarray) -> None:
     want = mesh_sdf_grid(v, f, GRID).astype(np.float32)
     diff = np.abs(got.astype(np.float64) - want)
@@ -69,13 +82,7 @@ def test_growing_then_deforming_matches_the_full_sdf() -> None:
         cut += float(inc.stats["dropped"])
         _check(inc, got, v, f)
     assert cut > 0
-    parts = list(PARTS)
-    for i, dx in ((5, 2e-4), (3, 0.01)):  # deformed: the last segment sags 0.2 mm, another one moves 1 cm
-        size, frame = parts[i]
-        moved = frame.copy()
-        moved[:3, 3] += [dx, 0.0, -dx]
-        parts[i] = (size, moved)
-        v, f = _mesh(parts)
+    for _, v, f in deformed():
         got = inc.update(v, f)
         assert inc.stats["path"] == "incremental", inc.stats
         _check(inc, got, v, f)

@@ -36,3 +36,55 @@ def test_prints_on_a_soft_structure_update_the_sdf_where_the_mesh_changed(tmp_pa
         assert np.abs(got - want).max() <= 1e-3  # beyond the band: another triangle found, within the sweeps' error
     finally:
         s.close()
+
+
+def test_an_encoder_that_reads_the_sdf_truncated_gets_the_band_alone(tmp_path: Path) -> None:
+    import base64
+
+    from geometry_service.lib.sdf import exact_signed_distance
+    from simulation.worker.scenes.base import NoArgs
+
+    s = PrintingScene(PrintingConfig(encoder="cae144", material="ninjaflex", initial_blocks=(2, 2)),  # type: ignore[arg-type]
+                      tmp_path)
+    try:
+        t = s.encoder.truncation
+        assert t is not None and s._state_sdf.truncation == t  # the weights file's clamp, chosen by the scene
+        r = s.reset(ResetArgs(seed=3))
+        cfg = s.cfg
+        a, b = r["blocks"]
+        for act in (above_block(cfg, a, overlap=0.01), above_block(cfg, b, overlap=0.01)):
+            assert s.act(ActArgs(action=act))["printable"]
+        x, y, _ = a["position"]
+        third = s.act(ActArgs(action=print_action(cfg, x, y, s._before["height_after"] + 0.035)))
+        assert third["printable"] and third["segment_count"] == 3
+        stats = s._state_sdf.stats
+        assert stats["path"] == "incremental" and stats["processed"] == 0, stats  # the band only, nothing propagated
+        got = s._sdf()
+        v, f = s.structure.mesh()
+        ft = np.float32(t)
+        want = np.clip(state_sdf(v, f, s.grid), -ft, ft)  # the whole SDF as the encoder clamps it
+        assert np.array_equal(np.signbit(got), np.signbit(want)) and np.abs(got).max() <= ft
+        near = np.flatnonzero((np.abs(got) < ft).ravel() | (np.abs(want) < ft).ravel())
+        exact = np.clip(exact_signed_distance(s.grid.points()[near], v, f), -t, t)
+        assert np.abs(got.ravel()[near] - exact).max() <= 1e-8  # exact within the clamp
+        assert np.count_nonzero(got != want) <= 1e-3 * got.size  # the whole SDF's farther triangles, a few voxels
+        held = np.abs(want.ravel()[near] - exact) <= 1e-8
+        assert np.abs(got.ravel()[near] - want.ravel()[near])[held].max() <= 1e-8
+        # the observation is the encoding of the whole SDF clamped (the few voxels above: float32 rounding's worth)
+        z = np.asarray(third["observation"]["values"], dtype=np.float32)
+        np.testing.assert_allclose(z, s.encoder.encode(want), atol=1e-4 * max(1.0, float(np.abs(z).max())))
+        whole = s.sdf(NoArgs())  # the sdf command still gives the SDF itself, not clamped
+        sdf = np.frombuffer(base64.b64decode(whole["base64"]), dtype="<f2").reshape(whole["shape"])
+        np.testing.assert_array_equal(sdf, state_sdf(v, f, s.grid).astype("<f2"))
+        assert np.abs(sdf).max() > 4 * t
+    finally:
+        s.close()
+
+
+def test_an_encoder_that_reads_the_whole_sdf_gets_it(tmp_path: Path) -> None:
+    s = PrintingScene(PrintingConfig(encoder="cp4", material="rigid"), tmp_path)  # type: ignore[arg-type]
+    try:
+        assert s.encoder.truncation is None and s._state_sdf.truncation is None
+        np.testing.assert_array_equal(s._sdf(), state_sdf(*s.structure.mesh(), s.grid))
+    finally:
+        s.close()

@@ -9,10 +9,29 @@
  * a degenerate triangle), ab.ab, ab.ac, ac.ac, n.a. */
 #define TREC 16
 
+/* squared distance from p to the segment from a along e (to a + e) */
+static double seg_d2(const double *p, const double *a, const double *e) {
+    double q0 = p[0] - a[0], q1 = p[1] - a[1], q2 = p[2] - a[2];
+    double ee = e[0] * e[0] + e[1] * e[1] + e[2] * e[2], s = ee > 0 ? (q0 * e[0] + q1 * e[1] + q2 * e[2]) / ee : 0;
+    s = s < 0 ? 0 : (s > 1 ? 1 : s);
+    q0 -= s * e[0]; q1 -= s * e[1]; q2 -= s * e[2];
+    return q0 * q0 + q1 * q1 + q2 * q2;
+}
+
+/* squared distance from p to a degenerate triangle (a zero normal in its record: no area, or a sliver that
+ * native.triangle_records was told to treat so): the nearest of its three edges, where Ericson's regions divide by
+ * the vanishing area */
+static double degenerate_d2(const double *p, const double *t) {
+    const double *a = t, *ab = t + 3, *ac = t + 6;
+    double b[3] = {a[0] + ab[0], a[1] + ab[1], a[2] + ab[2]}, bc[3] = {ac[0] - ab[0], ac[1] - ab[1], ac[2] - ab[2]};
+    return fmin(seg_d2(p, a, ab), fmin(seg_d2(p, a, ac), seg_d2(p, b, bc)));
+}
+
 /* squared distance from p to triangle record t: Ericson RTCD 5.1.5's regions, with the edge dot products
  * from the record (bp = ap - ab, cp = ap - ac) and the face region as the squared plane distance */
 static double tri_d2(const double *p, const double *t) {
     const double *ab = t + 3, *ac = t + 6, *n = t + 9;
+    if (n[0] == 0.0 && n[1] == 0.0 && n[2] == 0.0) return degenerate_d2(p, t);
     double ap0 = p[0] - t[0], ap1 = p[1] - t[1], ap2 = p[2] - t[2];
     double d1 = ab[0] * ap0 + ab[1] * ap1 + ab[2] * ap2, d2 = ac[0] * ap0 + ac[1] * ap1 + ac[2] * ap2;
     double q0, q1, q2;
@@ -32,12 +51,9 @@ static double tri_d2(const double *p, const double *t) {
         double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
         q0 = ap0 - ab[0] - w * (ac[0] - ab[0]); q1 = ap1 - ab[1] - w * (ac[1] - ab[1]);
         q2 = ap2 - ab[2] - w * (ac[2] - ab[2]);
-    } else if (n[0] != 0.0 || n[1] != 0.0 || n[2] != 0.0) {
+    } else {
         double s = n[0] * ap0 + n[1] * ap1 + n[2] * ap2;
         return s * s;
-    } else {
-        double den = 1.0 / (va + vb + vc), v = vb * den, w = vc * den;
-        q0 = ap0 - ab[0] * v - ac[0] * w; q1 = ap1 - ab[1] * v - ac[1] * w; q2 = ap2 - ab[2] * v - ac[2] * w;
     }
     return q0 * q0 + q1 * q1 + q2 * q2;
 }
@@ -142,38 +158,41 @@ void sdf_sweep(const double *rec, const double *origin, const double *h, const l
 /* The crossings of vertical lines through the voxel columns, offset by (jx, jy) so that no line meets an edge or a
  * vertex exactly, with the triangles: counts (nx*ny*(nz+1)), where given, counts them per column and voxel layer
  * (crossing z in (z[k-1], z[k]] at k); tops (nx*ny), where given, keeps each line's highest crossing z. */
+static void cross_one(const double *v, const double *origin, const double *h, const long *shape, double jx,
+                      double jy, int *counts, double *tops, unsigned char *touched) {
+    long ny = shape[1], nz = shape[2];
+    double x0 = v[0], y0 = v[1], z0 = v[2], x1 = v[3], y1 = v[4], z1 = v[5], x2 = v[6], y2 = v[7], z2 = v[8];
+    double det = (y1 - y2) * (x0 - x2) + (x2 - x1) * (y0 - y2);
+    if (fabs(det) < 1e-300) return;
+    int lo[2], hi[2];
+    for (int ax = 0; ax < 2; ax++) {
+        double mn = fmin(v[ax], fmin(v[3 + ax], v[6 + ax])), mx = fmax(v[ax], fmax(v[3 + ax], v[6 + ax]));
+        lo[ax] = clampi((int)ceil((mn - origin[ax]) / h[ax]) - 1, 0, (int)shape[ax] - 1);
+        hi[ax] = clampi((int)floor((mx - origin[ax]) / h[ax]) + 1, -1, (int)shape[ax] - 1);
+    }
+    for (int i = lo[0]; i <= hi[0]; i++)
+        for (int j = lo[1]; j <= hi[1]; j++) {
+            double x = origin[0] + i * h[0] + jx, y = origin[1] + j * h[1] + jy;
+            double l0 = ((y1 - y2) * (x - x2) + (x2 - x1) * (y - y2)) / det;
+            double l1 = ((y2 - y0) * (x - x2) + (x0 - x2) * (y - y2)) / det;
+            double l2 = 1.0 - l0 - l1;
+            if (!(l0 > 0 && l1 > 0 && l2 > 0)) continue;
+            double zc = l0 * z0 + l1 * z1 + l2 * z2;
+            long col = (long)i * ny + j;
+            if (tops && zc > tops[col]) tops[col] = zc;
+            if (counts) {
+                long k0 = (long)floor((zc - origin[2]) / h[2]) + 1;
+                if (k0 < 0) k0 = 0;
+                if (k0 > nz) k0 = nz;
+                counts[col * (nz + 1) + k0] += 1;
+                if (touched) touched[col] = 1;
+            }
+        }
+}
+
 static void crossings(const double *tri, long ntri, const double *origin, const double *h, const long *shape,
                       double jx, double jy, int *counts, double *tops) {
-    long ny = shape[1], nz = shape[2];
-    for (long t = 0; t < ntri; t++) {
-        const double *v = tri + 9 * t;
-        double x0 = v[0], y0 = v[1], z0 = v[2], x1 = v[3], y1 = v[4], z1 = v[5], x2 = v[6], y2 = v[7], z2 = v[8];
-        double det = (y1 - y2) * (x0 - x2) + (x2 - x1) * (y0 - y2);
-        if (fabs(det) < 1e-300) continue;
-        int lo[2], hi[2];
-        for (int ax = 0; ax < 2; ax++) {
-            double mn = fmin(v[ax], fmin(v[3 + ax], v[6 + ax])), mx = fmax(v[ax], fmax(v[3 + ax], v[6 + ax]));
-            lo[ax] = clampi((int)ceil((mn - origin[ax]) / h[ax]) - 1, 0, (int)shape[ax] - 1);
-            hi[ax] = clampi((int)floor((mx - origin[ax]) / h[ax]) + 1, -1, (int)shape[ax] - 1);
-        }
-        for (int i = lo[0]; i <= hi[0]; i++)
-            for (int j = lo[1]; j <= hi[1]; j++) {
-                double x = origin[0] + i * h[0] + jx, y = origin[1] + j * h[1] + jy;
-                double l0 = ((y1 - y2) * (x - x2) + (x2 - x1) * (y - y2)) / det;
-                double l1 = ((y2 - y0) * (x - x2) + (x0 - x2) * (y - y2)) / det;
-                double l2 = 1.0 - l0 - l1;
-                if (!(l0 > 0 && l1 > 0 && l2 > 0)) continue;
-                double zc = l0 * z0 + l1 * z1 + l2 * z2;
-                long col = (long)i * ny + j;
-                if (tops && zc > tops[col]) tops[col] = zc;
-                if (counts) {
-                    long k0 = (long)floor((zc - origin[2]) / h[2]) + 1;
-                    if (k0 < 0) k0 = 0;
-                    if (k0 > nz) k0 = nz;
-                    counts[col * (nz + 1) + k0] += 1;
-                }
-            }
-    }
+    for (long t = 0; t < ntri; t++) cross_one(tri + 9 * t, origin, h, shape, jx, jy, counts, tops, NULL);
 }
 
 /* Inside mask by parity of the crossings along +z (see crossings). inside (n) is zeroed by the caller; counts
@@ -210,10 +229,11 @@ void sdf_column_tops(const double *tri, long ntri, const double *origin, const d
  * best of that triangle's replacements (cand_start / cand_ids, CSR by old index, new indices: the added triangles in
  * its plane that overlap it) when one is no farther than its distance was (up to rounding: the surface where its
  * closest point lay is still there), marked 2 when nearer; else it is reset and marked 1. last (one per old
- * triangle, filled with -1) is scratch: the replacement the last voxel of that triangle took, tried first. */
+ * triangle, filled with -1) is scratch: the replacement the last voxel of that triangle took, tried first. A reset
+ * voxel's distance becomes reset_d2 (+inf; the truncation squared for the truncated SDF). */
 void sdf_remap(long n, const long *remap, const long *cand_start, const long *cand_ids, const double *rec,
-               const double *origin, const double *h, const long *shape, double *best_d2, long *best_tri,
-               unsigned char *mark, long *last) {
+               const double *origin, const double *h, const long *shape, double reset_d2, double *best_d2,
+               long *best_tri, unsigned char *mark, long *last) {
     long ny = shape[1], nz = shape[2];
     for (long v = 0; v < n; v++) {
         long t = best_tri[v];
@@ -241,7 +261,7 @@ void sdf_remap(long n, const long *remap, const long *cand_start, const long *ca
             best_d2[v] = bd; best_tri[v] = bt; last[t] = bt;
             if (bd < old - slack) mark[v] |= 2;
         } else {
-            best_d2[v] = INFINITY; best_tri[v] = -1; mark[v] |= 1;
+            best_d2[v] = reset_d2; best_tri[v] = -1; mark[v] |= 1;
         }
     }
 }
@@ -330,4 +350,184 @@ void sdf_signed_update(long n, int all, const double *best_d2, const unsigned ch
         out[v] = (float)(inside[v] ? -d : d);
         was[v] = inside[v];
     }
+}
+
+/* The parity's change (incremental update): the crossings of the triangles ids (nids) of tri, i.e. the dropped ones
+ * (the old table) or the added ones, flip inside (n) in every voxel above an odd count in its column (parity is a sum
+ * mod 2 over triangles, so this equals the parity of the new table computed whole). counts (nx*ny*(nz+1)) and
+ * touched (nx*ny) are zeroed by the caller and may be shared by several calls before the flip; flip with nids 0
+ * applies what the calls counted. */
+void sdf_parity_count(const double *tri, const long *ids, long nids, const double *origin, const double *h,
+                      const long *shape, double jx, double jy, int *counts, unsigned char *touched) {
+    for (long q = 0; q < nids; q++) cross_one(tri + 9 * ids[q], origin, h, shape, jx, jy, counts, NULL, touched);
+}
+
+void sdf_parity_flip(const long *shape, const int *counts, const unsigned char *touched, unsigned char *inside) {
+    long nx = shape[0], ny = shape[1], nz = shape[2];
+    for (long col = 0; col < nx * ny; col++) {
+        if (!touched[col]) continue;
+        int c = 0;
+        for (long k = 0; k < nz; k++) {
+            c += counts[col * (nz + 1) + k];
+            inside[col * nz + k] ^= (unsigned char)(c & 1);
+        }
+    }
+}
+
+/* ---------------------------------------------------------------------------------------------------------------
+ * The truncated SDF (issue 34; an encoder that reads the SDF clamped to +-cap): best_d2 starts at cap^2 (no triangle
+ * nearer than the cap: best_tri -1) and only the triangles' bands of width cap are scored, which is exact there
+ * (every triangle nearer than cap to a voxel has it in its band); nothing beyond is propagated. */
+
+/* score voxel idx at p against triangle record r (index t): only_dirty and mark as band_one */
+static inline void tscore(const double *p, long idx, const double *r, long t, int only_dirty, double *best_d2,
+                          long *best_tri, unsigned char *mark) {
+    if (only_dirty && !(mark[idx] & 1)) return;
+    if (plane_d2(p, r) >= best_d2[idx]) return;
+    double d2 = tri_d2(p, r);
+    if (d2 < best_d2[idx]) {
+        best_d2[idx] = d2;
+        best_tri[idx] = t;
+        if (mark) mark[idx] |= 2;
+    }
+}
+
+/* The projected triangle (px, py: counter-clockwise, edges ex, ey, offsets off as tband_one makes them): the indices
+ * [*b0, *b1] along its second axis (origin oq, spacing hq) of the points inside it with its edges moved out (the
+ * offsets) on the line where its first axis is x, within [*b0, *b1] as given; empty: *b0 > *b1. */
+static void offset_span(const double *px, const double *py, const double *ex, const double *ey, const double *off,
+                        double x, double oq, double hq, int *b0, int *b1) {
+    double ylo = -INFINITY, yhi = INFINITY;
+    for (int e = 0; e < 3; e++) { /* inside: ex (y - py) - ey (x - px) + off >= 0 */
+        double c = -ey[e] * (x - px[e]) + off[e] - ex[e] * py[e];
+        if (ex[e] > 0) ylo = fmax(ylo, -c / ex[e]);
+        else if (ex[e] < 0) yhi = fmin(yhi, -c / ex[e]);
+        else if (c < 0) ylo = INFINITY;
+    }
+    if (!(ylo <= yhi)) { *b0 = *b1 + 1; return; }
+    if (ylo > -INFINITY) { double f = (ylo - oq) / hq - 1.0; if (f > *b0) *b0 = f > *b1 ? *b1 + 1 : (int)ceil(f); }
+    if (yhi < INFINITY) { double f = (yhi - oq) / hq + 1.0; if (f < *b1) *b1 = f < *b0 ? *b0 - 1 : (int)floor(f); }
+}
+
+/* The band of one triangle for the truncated SDF. With trim, of the voxel box (the triangle's bounds grown by cap)
+ * only the voxels that may lie within cap of the triangle are visited: those inside the triangle's projection across
+ * the normal's largest component w with its edges moved out by cap (a point within cap of the triangle projects
+ * within cap of its projection, which lies inside that), and within cap of its plane, each with a voxel to spare on
+ * either side; the loops stay in memory order (k innermost). Every voxel left out would fail the plane test or score
+ * cap^2 or more (best_d2 <= cap^2 everywhere), so the values are those of the whole box (trim 0), bit for bit. */
+static void tband_one(const double *v, const double *r, long t, const double *origin, const double *h,
+                      const long *shape, double cap, int only_dirty, int trim, double *best_d2, long *best_tri,
+                      unsigned char *mark) {
+    long ny = shape[1], nz = shape[2];
+    int lo[3], hi[3];
+    voxel_box(v, origin, h, shape, cap, lo, hi);
+    const double *n = r + 9;
+    int w = 2;
+    if (fabs(n[0]) > fabs(n[w])) w = 0;
+    if (fabs(n[1]) > fabs(n[w])) w = 1;
+    if (!trim || n[w] == 0.0) { /* the whole box (a degenerate triangle: its edges) */
+        for (int i = lo[0]; i <= hi[0]; i++)
+            for (int j = lo[1]; j <= hi[1]; j++)
+                for (int k = lo[2]; k <= hi[2]; k++) {
+                    double p[3] = {origin[0] + i * h[0], origin[1] + j * h[1], origin[2] + k * h[2]};
+                    tscore(p, ((long)i * ny + j) * nz + k, r, t, only_dirty, best_d2, best_tri, mark);
+                }
+        return;
+    }
+    int u = w == 0 ? 1 : 0, q = w == 2 ? 1 : 2; /* the projection's axes: u, then q (x, y / x, z / y, z) */
+    double px[3] = {v[u], v[3 + u], v[6 + u]}, py[3] = {v[q], v[3 + q], v[6 + q]};
+    if ((px[1] - px[0]) * (py[2] - py[0]) - (py[1] - py[0]) * (px[2] - px[0]) < 0) {
+        double sx = px[1], sy = py[1];
+        px[1] = px[2]; py[1] = py[2]; px[2] = sx; py[2] = sy;
+    }
+    double ex[3], ey[3], off[3];
+    for (int e = 0; e < 3; e++) {
+        int f = (e + 1) % 3;
+        ex[e] = px[f] - px[e]; ey[e] = py[f] - py[e];
+        off[e] = (cap * (1.0 + 1e-6) + 1e-9) * sqrt(ex[e] * ex[e] + ey[e] * ey[e]);
+    }
+    double capm = cap * (1.0 + 1e-6) + 1e-9, stepz = n[2] * h[2];
+    for (int i = lo[0]; i <= hi[0]; i++) {
+        double x = origin[0] + i * h[0];
+        int j0 = lo[1], j1 = hi[1], ki0 = lo[2], ki1 = hi[2];
+        if (w == 2) offset_span(px, py, ex, ey, off, x, origin[1], h[1], &j0, &j1);      /* (x, y): j per i */
+        else if (w == 1) offset_span(px, py, ex, ey, off, x, origin[2], h[2], &ki0, &ki1); /* (x, z): k per i */
+        for (int j = j0; j <= j1; j++) {
+            double y = origin[1] + j * h[1];
+            int k0 = ki0, k1 = ki1;
+            if (w == 0) offset_span(px, py, ex, ey, off, y, origin[2], h[2], &k0, &k1); /* (y, z): k per j */
+            double pa = n[0] * x + n[1] * y + n[2] * origin[2] - r[15]; /* signed plane distance at k: pa + stepz k */
+            if (fabs(stepz) > 1e-12 * cap) {
+                double ka = (-cap - pa) / stepz, kb = (cap - pa) / stepz;
+                if (ka > kb) { double sw = ka; ka = kb; kb = sw; }
+                if (ka > k1 + 1.0 || kb < k0 - 1.0) continue;
+                int c0 = (int)floor(fmax(ka, k0 - 1.0)) - 1, c1 = (int)ceil(fmin(kb, k1 + 1.0)) + 1;
+                if (c0 > k0) k0 = c0;
+                if (c1 < k1) k1 = c1;
+            } else if (fabs(pa) > capm) continue; /* the plane along the column: all of it too far */
+            for (int k = k0; k <= k1; k++) {
+                double p[3] = {x, y, origin[2] + k * h[2]};
+                tscore(p, ((long)i * ny + j) * nz + k, r, t, only_dirty, best_d2, best_tri, mark);
+            }
+        }
+    }
+}
+
+/* the truncated band of the triangles ids (nids) of the table (tri, rec): only_dirty and mark as sdf_band_ids
+ * (mark may be NULL when only_dirty is 0); trim as tband_one (1; 0 visits the whole boxes, for the tests). */
+void sdf_tband(const double *tri, const double *rec, const long *ids, long nids, const double *origin,
+               const double *h, const long *shape, double cap, int only_dirty, int trim, double *best_d2,
+               long *best_tri, unsigned char *mark) {
+    for (long q = 0; q < nids; q++) {
+        long t = ids[q];
+        tband_one(tri + 9 * t, rec + TREC * t, t, origin, h, shape, cap, only_dirty, trim, best_d2, best_tri, mark);
+    }
+}
+
+/* out (n) = -/+ min(sqrt(best_d2), cap) (inside / outside; cap exactly where no triangle is nearer), for every voxel
+ * when all, else where the value changed (mark & 3) or inside differs from was; was then takes inside. */
+void sdf_tsigned_update(long n, int all, double cap, const double *best_d2, const unsigned char *inside,
+                        unsigned char *was, const unsigned char *mark, float *out) {
+    double cap2 = cap * cap;
+    float fcap = (float)cap;
+    for (long v = 0; v < n; v++) {
+        if (!all && !(mark[v] & 3) && inside[v] == was[v]) continue;
+        float d = best_d2[v] >= cap2 ? fcap : (float)sqrt(best_d2[v]);
+        if (d > fcap) d = fcap;
+        out[v] = inside[v] ? -d : d;
+        was[v] = inside[v];
+    }
+}
+
+/* The triangles of tri (ntri, 9) whose voxel box grown by pad (the one their band visits) meets a block of cell^3
+ * voxels that holds a voxel marked 1 (reset): their indices into ids_out (ntri), in order; returns how many. More
+ * triangles than hold a reset voxel in their band, never fewer (sdf_incremental._touching in numpy, the same set).
+ * blocks (the blocks' count, ceil(shape / cell) per axis) is scratch. */
+long sdf_touching(const double *tri, long ntri, const double *origin, const double *h, const long *shape, double pad,
+                  const unsigned char *mark, int cell, unsigned char *blocks, long *ids_out) {
+    long nx = shape[0], ny = shape[1], nz = shape[2];
+    long bx = (nx + cell - 1) / cell, by = (ny + cell - 1) / cell, bz = (nz + cell - 1) / cell;
+    long any = 0;
+    for (long b = 0; b < bx * by * bz; b++) blocks[b] = 0;
+    for (long i = 0; i < nx; i++)
+        for (long j = 0; j < ny; j++)
+            for (long k = 0; k < nz; k++)
+                if (mark[(i * ny + j) * nz + k] & 1) {
+                    blocks[((i / cell) * by + j / cell) * bz + k / cell] = 1;
+                    any = 1;
+                }
+    if (!any) return 0;
+    long count = 0;
+    for (long t = 0; t < ntri; t++) {
+        int lo[3], hi[3];
+        voxel_box(tri + 9 * t, origin, h, shape, pad, lo, hi);
+        if (hi[0] < lo[0] || hi[1] < lo[1] || hi[2] < lo[2]) continue;
+        int found = 0;
+        for (long i = lo[0] / cell; i <= hi[0] / cell && !found; i++)
+            for (long j = lo[1] / cell; j <= hi[1] / cell && !found; j++)
+                for (long k = lo[2] / cell; k <= hi[2] / cell; k++)
+                    if (blocks[(i * by + j) * bz + k]) { found = 1; break; }
+        if (found) ids_out[count++] = t;
+    }
+    return count;
 }

@@ -53,7 +53,7 @@ from simulation.sim.render import framing, render_rgb, save_png
 from simulation.sim.render_legend import draw_colour_bar
 from simulation.sim.structure import Structure
 from simulation.sim.structure_fe import QUANTITIES, fe_measures, segment_values, structure_analysis
-from simulation.state.grid import StateSDF, play_volume_grid
+from simulation.state.grid import StateSDF, play_volume_grid, state_sdf
 from simulation.worker.scenes.base import NoArgs, Scene, SceneConfig, command
 from simulation.worker.scenes.printing_spec import (  # re-exported: the models live in the spec
     SPEC,
@@ -92,7 +92,6 @@ class PrintingScene(Scene):
         self.params = PrintParams()
         self.pcell = PrintCell(config)
         self.grid = play_volume_grid(config)
-        self._state_sdf = StateSDF(self.grid)  # updated where the mesh changed (issue 34)
         self.encoder: Any = None
         if config.encoder != "none":  # torch loads only with an encoder that needs it
             from simulation.state.encoders import make_encoder
@@ -101,6 +100,8 @@ class PrintingScene(Scene):
             named = config.resolve_files(FileFolders(), trusted=True).encoder_weights
             weights = None if named is None else Path(named)
             self.encoder = make_encoder(config.encoder, config.sdf_shape, weights, grid_bounds=self.grid.bounds)
+        # updated where the mesh changed; only the band where the encoder reads a truncated SDF (issue 34)
+        self._state_sdf = StateSDF(self.grid, None if self.encoder is None else self.encoder.truncation)
         self.seed = 0
         self.actions = 0
         self.shots = 0
@@ -247,7 +248,9 @@ class PrintingScene(Scene):
     def sdf(self, args: NoArgs) -> dict[str, Any]:
         import base64
 
-        grid = self._sdf().astype("<f2")
+        # the SDF itself: computed whole where the observation's is truncated
+        sdf = self._sdf() if self._state_sdf.truncation is None else state_sdf(*self.structure.mesh(), self.grid)
+        grid = sdf.astype("<f2")
         return {"shape": list(grid.shape), "dtype": "float16", "bounds": self.grid.bounds.tolist(),
                 "base64": base64.b64encode(grid.tobytes()).decode()}
 
