@@ -21,7 +21,6 @@ import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -39,21 +38,10 @@ from simulation.worker.scenes.printing_spec import PrintingConfig  # noqa: E402
 Mesh = tuple[np.ndarray, np.ndarray]
 
 
-class _InProcess:
-    """The scene called in this process the way ``bench/printing_http.py`` calls it through HTTP."""
-
-    def __init__(self, scene: Any) -> None:
-        self.scene = scene
-
-    def call(self, command: str, args: dict[str, Any]) -> dict[str, Any]:
-        from simulation.worker.scenes.printing import ActArgs, ResetArgs
-
-        return self.scene.reset(ResetArgs(**args)) if command == "reset" else self.scene.act(ActArgs(**args))
-
-
 def column_meshes(prints: int) -> list[Mesh]:
     """The state meshes the scene hands its SDF in ``bench/printing_http.py``'s columns (resets included)."""
     from printing_http import columns
+    from printing_stages import InProcess
 
     from simulation.worker.scenes.printing import PrintingScene
 
@@ -68,7 +56,7 @@ def column_meshes(prints: int) -> list[Mesh]:
     cfg = PrintingConfig(encoder="cp4")  # type: ignore[arg-type]
     scene = PrintingScene(cfg, Path(tempfile.mkdtemp()))
     try:
-        columns(_InProcess(scene), cfg, prints, 0)  # type: ignore[arg-type]
+        columns(InProcess(scene), cfg, prints, 0)  # type: ignore[arg-type]
     finally:
         StateSDF.__call__ = call  # type: ignore[method-assign]
         scene.close()
