@@ -195,6 +195,10 @@ def env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_op
                    help="case a: end a play as a success once the tallest stack has this many blocks (the robot's "
                    "reach is 11 with the structure action: every drop after it collides and is penalised) "
                    "(default: never, the paper's)")
+    g.add_argument("--play-length", type=int, default=None, metavar="ACTIONS",
+                   help="actions per play: case a's drops (the paper's 20), case b's prints (the paper's 30); fewer "
+                   "with stacks already standing (--config '{\"initial_stacks\": [2, 3]}') make building on what "
+                   "stands the only way to a tall stack (default: the paper's)")
     g.add_argument("--obs-noise", type=float, default=None, help="std of the observation noise (default: the env's, "
                    "0.01)")
     g.add_argument("--reward", default=None, help="the reward: a preset (case a: paper; stack -- growth rising "
@@ -297,6 +301,10 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
             raise UsageError(f"expected --success-stack with case a (a stack of blocks), got case "
                              f"{cases.case_of(env_id).name}")
         kwargs["success_stack"] = args.success_stack
+    if getattr(args, "play_length", None) is not None:
+        if not 1 <= args.play_length <= 1000:
+            raise UsageError(f"expected --play-length between 1 and 1000 actions, got {args.play_length}")
+        kwargs[cases.case_of(env_id).actions_kwarg] = args.play_length
     if args.obs_noise is not None:
         kwargs["obs_noise_std"] = args.obs_noise
     if args.scene_target:

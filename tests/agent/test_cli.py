@@ -180,6 +180,19 @@ def test_success_stack_reaches_case_a_only() -> None:
         env_kwargs(parser.parse_args(["train", "--local", "--case", "b", "--success-stack", "11"]))
 
 
+def test_play_length_sets_each_cases_actions_per_play() -> None:
+    from agent.cli.common import env_kwargs
+    from agent.train import TrainConfig
+
+    parser = build_parser()
+    a = env_kwargs(parser.parse_args(["train", "--local", "--play-length", "6"]))
+    b = env_kwargs(parser.parse_args(["train", "--local", "--case", "b", "--play-length", "12"]))
+    assert a["max_drops"] == 6 and b["max_actions"] == 12
+    assert TrainConfig(algo="sac", plays=10, env_kwargs=a).drops_per_play == 6  # the schedule counts them
+    with pytest.raises(SystemExit, match="between 1 and 1000 actions, got 0"):
+        env_kwargs(parser.parse_args(["train", "--local", "--play-length", "0"]))
+
+
 def test_aim_reaches_case_b_with_the_structure_action_only() -> None:
     from agent.cli.common import env_kwargs
 
