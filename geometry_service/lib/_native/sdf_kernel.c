@@ -31,7 +31,6 @@ static double degenerate_d2(const double *p, const double *t) {
  * from the record (bp = ap - ab, cp = ap - ac) and the face region as the squared plane distance */
 static double tri_d2(const double *p, const double *t) {
     const double *ab = t + 3, *ac = t + 6, *n = t + 9;
-    if (n[0] == 0.0 && n[1] == 0.0 && n[2] == 0.0) return degenerate_d2(p, t);
     double ap0 = p[0] - t[0], ap1 = p[1] - t[1], ap2 = p[2] - t[2];
     double d1 = ab[0] * ap0 + ab[1] * ap1 + ab[2] * ap2, d2 = ac[0] * ap0 + ac[1] * ap1 + ac[2] * ap2;
     double q0, q1, q2;
@@ -51,11 +50,22 @@ static double tri_d2(const double *p, const double *t) {
         double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
         q0 = ap0 - ab[0] - w * (ac[0] - ab[0]); q1 = ap1 - ab[1] - w * (ac[1] - ab[1]);
         q2 = ap2 - ab[2] - w * (ac[2] - ab[2]);
-    } else {
+    } else if (n[0] != 0.0 || n[1] != 0.0 || n[2] != 0.0) {
         double s = n[0] * ap0 + n[1] * ap1 + n[2] * ap2;
         return s * s;
+    } else {
+        double den = 1.0 / (va + vb + vc), v = vb * den, w = vc * den;
+        q0 = ap0 - ab[0] * v - ac[0] * w; q1 = ap1 - ab[1] * v - ac[1] * w; q2 = ap2 - ab[2] * v - ac[2] * w;
     }
     return q0 * q0 + q1 * q1 + q2 * q2;
+}
+
+/* tri_d2 where a degenerate record (a zero normal) is taken as its edges from the start (the truncated SDF, whose
+ * records mark slivers so: their edge regions too are rounding); the whole SDF keeps tri_d2 as it was */
+static inline double tri_d2_edges(const double *p, const double *t) {
+    const double *n = t + 9;
+    if (n[0] == 0.0 && n[1] == 0.0 && n[2] == 0.0) return degenerate_d2(p, t);
+    return tri_d2(p, t);
 }
 
 /* the squared distance from p to the triangle's plane: a lower bound of tri_d2 (zero for a degenerate one) */
@@ -384,7 +394,7 @@ static inline void tscore(const double *p, long idx, const double *r, long t, in
                           long *best_tri, unsigned char *mark) {
     if (only_dirty && !(mark[idx] & 1)) return;
     if (plane_d2(p, r) >= best_d2[idx]) return;
-    double d2 = tri_d2(p, r);
+    double d2 = tri_d2_edges(p, r);
     if (d2 < best_d2[idx]) {
         best_d2[idx] = d2;
         best_tri[idx] = t;
