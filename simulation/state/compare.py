@@ -43,7 +43,8 @@ logger = logging.getLogger(__name__)
 
 #: the methods of Fig. 12, in its order
 METHODS: tuple[str, ...] = ("cae144", "cae256", "cp1", "cp4", "cp12")
-LABELS = {"cae144": "CAE-144", "cae256": "CAE-256", "cp1": "CP-1", "cp4": "CP-4", "cp12": "CP-12", "raw": "raw"}
+LABELS = {"cae144": "CAE-144", "cae256": "CAE-256", "cp1": "CP-1", "cp4": "CP-4", "cp12": "CP-12", "cp4t": "CP-4t",
+          "raw": "raw"}
 SEGMENT_BIN = 5
 
 
@@ -74,7 +75,7 @@ def make_methods(weights: Mapping[str, Path | str | None], grid_shape: Sequence[
                 continue
             encoders[name] = make_encoder(name, grid_shape, w, grid_bounds=grid_bounds)  # a bad file raises
             continue
-        encoders[name] = make_encoder(name, grid_shape)
+        encoders[name] = make_encoder(name, grid_shape, grid_bounds=grid_bounds)
     return encoders, skipped
 
 

@@ -14,6 +14,9 @@ name       values out    what
 ``cp1``    3 x 64 x 1    CP rank 1 (the three factor matrices, normalised: see :class:`CPEncoder`); no weights
 ``cp4``    3 x 64 x 4    CP rank 4 (768 values); no weights
 ``cp12``   3 x 64 x 12   CP rank 12 (2304 values); no weights
+``cp4t``   3 x 64 x 4    CP rank 4 of the SDF truncated at 3 voxels (``clip(sdf, -t, t)``, t = 3 of the grid's
+                         largest voxel edge: 24.8 mm on the printing scene's grid, the shipped ``cae144``'s), so that
+                         the scene computes only the band (issue 34); no weights, needs the grid's extent
 ``cae144`` 144           the paper's CAE bottleneck (:mod:`simulation.state.cae`); shipped weights or a file
 ``cae256`` 256           the same with a 256-wide bottleneck; shipped weights or a file
 ``heights16`` 16 x 16    not the paper's: the structure's height field, per cell of a 16 x 16 grid over the play
@@ -67,7 +70,9 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 #: the encoder names :func:`make_encoder` knows
-ENCODERS: tuple[str, ...] = ("raw", "cp1", "cp4", "cp12", "cae144", "cae256", "heights16")
+ENCODERS: tuple[str, ...] = ("raw", "cp1", "cp4", "cp12", "cp4t", "cae144", "cae256", "heights16")
+#: the truncation of a ``cp<rank>t`` encoder in voxels (of the grid's largest voxel edge): the shipped CAE-144's
+CP_TRUNCATION_VOXELS = 3
 #: where the project's trained CAE weights ship (``cae144.pt``, ``cae256.pt``; see its README)
 SHIPPED_WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 #: the grid the paper encodes (and the only one the CAE architecture takes)
@@ -216,10 +221,14 @@ class CPEncoder(Encoder):
     ``B[:, r]`` is made positive (the sign goes to ``C[:, r]``), and components are sorted by decreasing weight.
     The same grid then gives the same values, and grids close to each other give values close to each other
     (but for components of about equal weight, which may swap).
+
+    With ``truncation`` (m; ``cp<rank>t``, issue 34) the decomposition is of ``clip(sdf, -truncation, truncation)``
+    (``encode`` clamps; ``decode`` gives the reconstruction of the clamped SDF) and :attr:`truncation` says so, so that
+    the printing scene computes only the band of the SDF; without it (``cp<rank>``) the whole SDF, as before.
     """
 
     def __init__(self, rank: int, grid_shape: Sequence[int] = DEFAULT_GRID_SHAPE, n_iter_max: int = CP_N_ITER_MAX,
-                 tol: float = CP_TOL) -> None:
+                 tol: float = CP_TOL, truncation: float | None = None) -> None:
         self.grid_shape = _grid_shape(grid_shape)
         if not isinstance(rank, int) or isinstance(rank, bool) or not 1 <= rank <= min(self.grid_shape):
             raise ValueError(f"expected a CP rank from 1 to {min(self.grid_shape)} (the smallest grid size), "
@@ -228,17 +237,33 @@ class CPEncoder(Encoder):
             raise ValueError(f"expected n_iter_max >= 1, got {n_iter_max!r}")
         if not tol >= 0:
             raise ValueError(f"expected tol >= 0, got {tol!r}")
+        if truncation is not None and not (math.isfinite(truncation) and truncation > 0):
+            raise ValueError(f"expected a positive finite truncation (m) or None, got {truncation!r}")
         self.rank, self.n_iter_max, self.tol = rank, n_iter_max, float(tol)
-        self.name = f"cp{rank}"
+        self._truncation = None if truncation is None else float(truncation)
+        self.name = f"cp{rank}" + ("" if truncation is None else "t")
         self.size = sum(self.grid_shape) * rank
 
+    @property
+    def truncation(self) -> float | None:
+        """The clamp (m) of the SDF decomposed (``cp<rank>t``), None for the whole SDF (``cp<rank>``)."""
+        return self._truncation
+
     def parameters(self) -> dict[str, Any]:
-        return {"rank": self.rank, "n_iter_max": self.n_iter_max, "tol": self.tol, "init": "gram-svd",
-                "dtype": "float32", "normalisation": "balanced norms, max-abs of A and B positive, sorted by weight"}
+        out: dict[str, Any] = {"rank": self.rank, "n_iter_max": self.n_iter_max, "tol": self.tol, "init": "gram-svd",
+                               "dtype": "float32",
+                               "normalisation": "balanced norms, max-abs of A and B positive, sorted by weight"}
+        if self._truncation is not None:
+            out["truncation"] = self._truncation
+        return out
 
     def encode(self, sdf: np.ndarray) -> np.ndarray:
-        """``sdf : grid_shape`` -> ``(size,)`` float32: the normalised factors ``A, B, C`` concatenated."""
+        """``sdf : grid_shape`` -> ``(size,)`` float32: the normalised factors ``A, B, C`` concatenated (of the SDF
+        clamped to +-truncation with one)."""
         x = self._check_sdf(sdf)
+        t = self._truncation
+        if t is not None:
+            x = np.clip(x, np.float32(-t), np.float32(t))  # a new array: the caller's SDF stays as it was
         factors = self._decompose(x)
         return np.concatenate([f.reshape(-1) for f in _normalise_cp(factors)]).astype(np.float32)
 
@@ -500,11 +525,27 @@ def make_encoder(name: str, grid_shape: Sequence[int] = DEFAULT_GRID_SHAPE, weig
         logger.warning("encoder %r takes no weights: ignoring %s", name, weights)
     if name == "raw":
         return RawEncoder(grid_shape)
+    if name.startswith("cp") and name.endswith("t"):
+        if grid_bounds is None:
+            raise ValueError(f"{name}: expected grid_bounds (2, 3) (its truncation is {CP_TRUNCATION_VOXELS} voxels "
+                             "of the grid), got None")
+        return CPEncoder(int(name[2:-1]), grid_shape, truncation=cp_truncation(grid_shape, grid_bounds))
     if name.startswith("cp"):
         return CPEncoder(int(name[2:]), grid_shape)
     if name.startswith("heights"):
         return HeightsEncoder(int(name[7:]), grid_shape, grid_bounds)
     return CAEEncoder(int(name[3:]), grid_shape, weights, grid_bounds=grid_bounds)
+
+
+def cp_truncation(grid_shape: Sequence[int], grid_bounds: Sequence[Sequence[float]] | np.ndarray) -> float:
+    """The truncation (m) of a ``cp<rank>t`` encoder on a grid of ``grid_shape`` points (corners included) over
+    ``grid_bounds : (2, 3)``: :data:`CP_TRUNCATION_VOXELS` of its largest voxel edge (24.8 mm on the printing
+    scene's grid, the shipped CAE-144's truncation)."""
+    b = np.asarray(grid_bounds, dtype=np.float64)
+    shape = np.asarray(_grid_shape(grid_shape), dtype=np.float64)
+    if b.shape != (2, 3) or not np.all(np.isfinite(b)) or not np.all(b[1] > b[0]):
+        raise ValueError(f"expected grid_bounds (2, 3) finite, lower below upper, got {b.tolist()}")
+    return float(CP_TRUNCATION_VOXELS * ((b[1] - b[0]) / (shape - 1)).max())
 
 
 def from_wire(d: Mapping[str, Any], shape: Sequence[int] | None = None, encoder: str | None = None) -> np.ndarray:

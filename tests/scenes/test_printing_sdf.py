@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from simulation.state.grid import state_sdf
 from simulation.worker.scenes.printing import ActArgs, PrintingConfig, PrintingScene, ResetArgs
@@ -79,6 +80,38 @@ def test_an_encoder_that_reads_the_sdf_truncated_gets_the_band_alone(tmp_path: P
         assert np.abs(sdf).max() > 4 * t
     finally:
         s.close()
+
+
+def test_cp4t_reads_the_truncated_sdf_and_cp4_the_whole(tmp_path: Path) -> None:
+    """``cp4t``'s scene computes the band alone (its truncation, 3 voxels of the scene's grid) and observes its CP-4;
+    ``cp4`` on the same prints keeps the whole SDF and its observation as before."""
+    from simulation.state.encoders import make_encoder
+
+    obs = {}
+    for name in ("cp4t", "cp4"):
+        s = PrintingScene(PrintingConfig(encoder=name, material="rigid", initial_blocks=(1, 1)),  # type: ignore[arg-type]
+                          tmp_path / name)
+        try:
+            r = s.reset(ResetArgs(seed=5))
+            act = s.act(ActArgs(action=above_block(s.cfg, r["blocks"][0], overlap=0.01)))
+            assert act["printable"] and act["observation"]["encoder"] == name
+            v, f = s.structure.mesh()
+            whole = state_sdf(v, f, s.grid)
+            t = s.encoder.truncation
+            if name == "cp4t":
+                assert t == pytest.approx(3 * s.grid.spacing.max()) and s._state_sdf.truncation == t
+                got = s._sdf()
+                assert np.abs(got).max() <= np.float32(t) < np.abs(whole).max()
+                want = make_encoder("cp4t", s.cfg.sdf_shape, grid_bounds=s.grid.bounds).encode(whole)
+            else:
+                assert t is None and s._state_sdf.truncation is None
+                want = make_encoder("cp4", s.cfg.sdf_shape).encode(whole)
+            z = np.asarray(act["observation"]["values"], dtype=np.float32)
+            np.testing.assert_allclose(z, want, atol=1e-4 * max(1.0, float(np.abs(z).max())))
+            obs[name] = z
+        finally:
+            s.close()
+    assert not np.allclose(obs["cp4t"], obs["cp4"], atol=1e-3)
 
 
 def test_an_encoder_that_reads_the_whole_sdf_gets_it(tmp_path: Path) -> None:

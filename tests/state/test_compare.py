@@ -72,6 +72,15 @@ def test_the_table_has_every_row_with_sane_values(data: Path, weights: Path) -> 
     assert METHODS == ("cae144", "cae256", "cp1", "cp4", "cp12")
 
 
+def test_cp4t_is_measured_on_the_sdf_clamped_and_nearer_the_surface_than_cp4(data: Path) -> None:
+    result = compare(data, count=3, methods=("cp4", "cp4t"), progress=False)
+    rows = {r["method"]: r for r in result["rows"]}
+    assert rows["cp4"]["truncation_mm"] is None
+    assert rows["cp4t"]["truncation_mm"] == pytest.approx(3e3 * play_volume_grid(PrintingConfig()).spacing.max())
+    assert rows["cp4t"]["label"].startswith("CP-4t (SDF clamped to +-25 mm)")
+    assert rows["cp4t"]["near_mae_mm"] < rows["cp4"]["near_mae_mm"]  # 7.0 vs 11.2 mm on 200 states (RESULTS)
+
+
 def test_surface_of_a_sphere() -> None:
     grid = play_volume_grid(PrintingConfig(encoder="none", sdf_shape=(32, 32, 32)))
     x, y, z = np.meshgrid(*grid.axes, indexing="ij")

@@ -140,6 +140,39 @@ def test_cp_error_decreases_with_rank(sdf: np.ndarray, other_sdf: np.ndarray) ->
     assert not np.allclose(z0, z1)
 
 
+def test_cp4t_is_cp4_of_the_sdf_truncated_at_3_voxels(sdf: np.ndarray, bounds: np.ndarray) -> None:
+    """``cp4t`` (issue 34): CP-4 of ``clip(sdf, -t, t)``, t 3 of the grid's largest voxel edges, stated in its
+    truncation and parameters; the caller's SDF left as it was; an already clamped SDF gives the same values."""
+    enc = make_encoder("cp4t", SHAPE, grid_bounds=bounds)
+    t = 3 * float(((bounds[1] - bounds[0]) / (np.asarray(SHAPE) - 1)).max())
+    assert enc.name == "cp4t" and enc.size == 768 and enc.truncation == pytest.approx(t)
+    assert enc.describe()["parameters"]["truncation"] == enc.truncation and json.dumps(enc.describe())
+    assert make_encoder("cp4", SHAPE).truncation is None and "truncation" not in make_encoder("cp4").parameters()
+    assert np.abs(sdf).max() > 2 * t  # the test's grid has a far field to clamp
+    before = sdf.copy()
+    z = enc.encode(sdf)
+    np.testing.assert_array_equal(sdf, before)
+    ft = np.float32(enc.truncation)
+    clamped = np.clip(sdf, -ft, ft)
+    np.testing.assert_array_equal(z, make_encoder("cp4", SHAPE).encode(clamped))
+    np.testing.assert_array_equal(z, enc.encode(clamped))
+    r = enc.decode(z)
+    # it reconstructs the clamped SDF better than cp4 (of the whole SDF) does, clamped alike
+    cp4 = make_encoder("cp4", SHAPE)
+    assert _rel_err(r, clamped) < _rel_err(np.clip(cp4.decode(cp4.encode(sdf)), -ft, ft), clamped)
+    wire = json.loads(json.dumps(enc.to_wire(z)))
+    np.testing.assert_array_equal(from_wire(wire, shape=(768,), encoder="cp4t"), z)
+
+
+def test_cp4t_needs_the_grid_extent() -> None:
+    with pytest.raises(ValueError, match="cp4t: expected grid_bounds"):
+        make_encoder("cp4t", SHAPE)
+    with pytest.raises(ValueError, match="expected grid_bounds"):
+        make_encoder("cp4t", SHAPE, grid_bounds=[[0, 0, 0], [1, 1, 0]])
+    with pytest.raises(ValueError, match="truncation"):
+        CPEncoder(4, SHAPE, truncation=0.0)
+
+
 def test_cp_low_rank_grids(monkeypatch: pytest.MonkeyPatch) -> None:
     """A grid of lower rank than asked (a half-space: rank 1) still encodes; a singular ALS step is retried."""
     z = np.linspace(-0.1, 0.3, 64, dtype=np.float32)

@@ -34,7 +34,7 @@ BlockCount = Annotated[int, Field(ge=0, le=12)]
 CENTRE_POSE = (-0.2204, -1.0889, 1.2600, 1.3997, 1.5708, -1.7912)
 #: where the project's trained CAE weights ship (``simulation.state.encoders.SHIPPED_WEIGHTS_DIR`` is the same folder)
 SHIPPED_WEIGHTS_DIR = Path(__file__).resolve().parents[2] / "state" / "weights"
-ENCODERS = ("cp1", "cp4", "cp12", "raw", "cae144", "cae256", "heights16", "none")
+ENCODERS = ("cp1", "cp4", "cp12", "cp4t", "raw", "cae144", "cae256", "heights16", "none")
 
 
 class PrintingConfig(SceneConfig):
@@ -101,8 +101,9 @@ class PrintingConfig(SceneConfig):
     link_distance: float = Field(default=0.03, gt=0.0, le=0.2, description="particles this close link clusters "
                                  "(above particle_spacing, so that a segment links to what it stands on)")
     # -- observation
-    encoder: Literal["cp1", "cp4", "cp12", "raw", "cae144", "cae256", "heights16", "none"] = Field(
-        default="cp4", description="what the reply's observation holds: a CP decomposition of the SDF (cp*), the "
+    encoder: Literal["cp1", "cp4", "cp12", "cp4t", "raw", "cae144", "cae256", "heights16", "none"] = Field(
+        default="cp4", description="what the reply's observation holds: a CP decomposition of the SDF (cp*; cp4t: "
+                                   "of the SDF truncated at 3 voxels, whose far field the scene does not compute), the "
                                    "SDF itself (raw, float16 base64), the paper's CAE (cae*, needs trained weights), "
                                    "the structure's height field over a 16 x 16 grid (heights16, not the paper's) "
                                    "or nothing")
