@@ -15,6 +15,7 @@ segment with no section at all, which :func:`plan` reports as :class:`NotPrintab
 
 from __future__ import annotations
 
+import bisect
 import logging
 import math
 from dataclasses import dataclass
@@ -122,54 +123,74 @@ def _layer_moves(section: m3d.CrossSection, bead: float, vertical: bool) -> tupl
         outline = section.offset(-factor * bead, m3d.JoinType.Miter)
         if not outline.is_empty():
             break
+    if outline.is_empty():
+        return np.zeros((0, 2)), np.zeros(0, dtype=bool)
     xy: list[np.ndarray] = []
     ext: list[np.ndarray] = []
     for loop in outline.to_polygons():
         loop = np.asarray(loop, dtype=np.float64)
-        closed = np.vstack([loop, loop[:1]])
-        xy.append(closed)
-        ext.append(np.r_[False, np.ones(len(loop), dtype=bool)])
-    if not outline.is_empty():
-        core = section.offset(-(_INSETS[0] + 1.0) * bead, m3d.JoinType.Miter)
-        if not core.is_empty():
-            lines = _infill(core.to_polygons(), bead, vertical)
-            if len(lines):
-                xy.append(lines.reshape(-1, 2))
-                ext.append(np.tile([False, True], len(lines)))
+        xy += (loop, loop[:1])  # closed: back to its first point
+        e = np.ones(len(loop) + 1, dtype=bool)
+        e[0] = False
+        ext.append(e)
+    core = section.offset(-(_INSETS[0] + 1.0) * bead, m3d.JoinType.Miter)
+    if not core.is_empty():
+        lines = _infill(core.to_polygons(), bead, vertical)
+        if len(lines):
+            xy.append(lines.reshape(-1, 2))
+            e = np.zeros(2 * len(lines), dtype=bool)
+            e[1::2] = True
+            ext.append(e)
     if not xy:
         return np.zeros((0, 2)), np.zeros(0, dtype=bool)
-    return np.vstack(xy), np.concatenate(ext)
+    return np.concatenate(xy), np.concatenate(ext)
 
 
 def _infill(loops: list[np.ndarray], spacing: float, vertical: bool) -> np.ndarray:
-    """Zig-zag scan lines inside ``loops`` (even-odd). Returns ``lines : (k, 2, 2)`` (start, end)."""
-    pts = [np.asarray(lp, dtype=np.float64) for lp in loops]
-    a = np.vstack(pts)
-    b = np.vstack([np.roll(lp, -1, axis=0) for lp in pts])
+    """Zig-zag scan lines inside ``loops`` (even-odd). Returns ``lines : (k, 2, 2)`` (start, end).
+
+    The scan lines are at constant ``w`` (y, or x with ``vertical``), spaced ``spacing`` and centred on the loops'
+    extent; an edge ``a -> b`` crosses the levels ``L`` with ``min(a_w, b_w) <= L < max(a_w, b_w)`` (found by
+    bisection in the sorted levels), at ``a_u + t (b_u - a_u)``, ``t = (L - a_w) / (b_w - a_w)``. In Python floats:
+    a section's few edges and lines cost less so than numpy's per-call overhead (issue 34: 2.6x faster), the same
+    values as the vectorised form bit for bit (``tests/geometry_service/test_toolpath_infill.py``)."""
     u, w = (1, 0) if vertical else (0, 1)  # scan along u at constant w
-    lo, hi = a[:, w].min(), a[:, w].max()
+    edges: list[tuple[float, float, float, float]] = []  # a_u, a_w, b_u, b_w
+    for lp in loops:
+        pts = np.asarray(lp, dtype=np.float64).tolist()
+        for i, a in enumerate(pts):
+            b = pts[i + 1] if i + 1 < len(pts) else pts[0]
+            edges.append((a[u], a[w], b[u], b[w]))
+    if not edges:
+        return np.zeros((0, 2, 2))
+    lo = min(e[1] for e in edges)
+    hi = max(e[1] for e in edges)
     count = math.floor((hi - lo) / spacing)
     if count < 1:
-        levels = np.array([0.5 * (lo + hi)])
+        levels = [0.5 * (lo + hi)]
     else:
-        levels = lo + (hi - lo - (count - 1) * spacing) / 2 + np.arange(count) * spacing
-    aw, bw = a[:, w][:, None], b[:, w][:, None]
-    crosses = (aw > levels[None, :]) != (bw > levels[None, :])
-    denom = np.where(np.abs(bw - aw) < 1e-300, 1.0, bw - aw)
-    t = (levels[None, :] - aw) / denom
-    at = a[:, u][:, None] + t * (b[:, u][:, None] - a[:, u][:, None])
-    edge, line = np.nonzero(crosses)
-    if len(edge) == 0:
+        base = lo + (hi - lo - (count - 1) * spacing) / 2
+        levels = [base + float(k) * spacing for k in range(count)]
+    hits: list[tuple[int, float, float]] = []  # line, sort key along it, the crossing
+    for au, aw, bu, bw in edges:
+        if aw == bw:
+            continue
+        d = bw - aw
+        denom = 1.0 if abs(d) < 1e-300 else d
+        du = bu - au
+        for k in range(bisect.bisect_left(levels, min(aw, bw)), bisect.bisect_left(levels, max(aw, bw))):
+            at = au + (levels[k] - aw) / denom * du
+            hits.append((k, -at if k % 2 == 1 else at, at))  # zig-zag: odd lines run backwards
+    if not hits or len(hits) % 2:
         return np.zeros((0, 2, 2))
-    along = at[edge, line]
-    # zig-zag: odd lines run backwards; sort by line, then along the line's direction
-    order = np.lexsort((np.where(line % 2 == 1, -along, along), line))
-    along, line = along[order], line[order]
-    if len(along) % 2 or np.any(line[0::2] != line[1::2]):  # cannot happen for closed loops; be safe
-        return np.zeros((0, 2, 2))
-    start, end, lvl = along[0::2], along[1::2], levels[line[0::2]]
-    keep = np.abs(end - start) > LENGTH_EPS
-    out = np.empty((int(keep.sum()), 2, 2))
-    out[:, 0, u], out[:, 1, u] = start[keep], end[keep]
-    out[:, 0, w] = out[:, 1, w] = lvl[keep]
-    return out
+    hits.sort()  # by line, then along it (a tie in both is the same crossing: the order of ties does not matter)
+    rows: list[list[list[float]]] = []
+    for (k0, _, start), (k1, _, end) in zip(hits[0::2], hits[1::2], strict=True):
+        if k0 != k1:  # cannot happen for closed loops; be safe
+            return np.zeros((0, 2, 2))
+        if abs(end - start) > LENGTH_EPS:
+            lvl = levels[k0]
+            p0, p1 = [0.0, 0.0], [0.0, 0.0]
+            p0[u], p1[u], p0[w], p1[w] = start, end, lvl, lvl
+            rows.append([p0, p1])
+    return np.array(rows, dtype=np.float64).reshape(-1, 2, 2)

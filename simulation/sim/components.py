@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import manifold3d as m3d
 import numpy as np
 
-from geometry_service.lib import measure_state
+from geometry_service.lib import StateMeasures, measure_state
 from geometry_service.lib.mesh import box
 
 #: two parts whose solids overlap by more than this volume (m^3, 1 mm x 1 cm x 1 cm) touch
@@ -92,6 +92,11 @@ class Contacts:
     parent: list[int] = field(default_factory=list)
     inside: list[float] = field(default_factory=list)  # per segment: its volume inside the field
     outside: list[float] = field(default_factory=list)
+    #: the last :meth:`measures`' figures per component, by its parts and their solids (held, so that their ids
+    #: stay theirs): a component whose solids are the same objects is not united and measured again (issue 34)
+    _measured: dict[tuple[int, ...], tuple[tuple[m3d.Manifold, ...], tuple[float, float, float] | None,
+                                           StateMeasures | None]] = field(default_factory=dict, init=False,
+                                                                          repr=False, compare=False)
 
     @classmethod
     def start(cls, blocks: list[m3d.Manifold], field_center: tuple[float, float], field_size: tuple[float, float]
@@ -167,6 +172,7 @@ class Contacts:
         on_structure = on_table = 0
         best: tuple[float, float, int, bool, tuple[float, float, float]] = (0.0, 0.0, 0, False, (0.0, 0.0, 0.0))
         tops: dict[int, tuple[float, float, float]] = {}
+        measured = {}
         for parts in self.components().values():
             has_block = any(i < self.blocks for i in parts)
             segments = sum(1 for i in parts if i >= self.blocks)
@@ -174,21 +180,34 @@ class Contacts:
                 on_structure += segments
             else:
                 on_table += segments
-            shape = m3d.Manifold.batch_boolean([now[i] for i in parts], m3d.OpType.Add) if len(parts) > 1 \
-                else now[parts[0]]
-            if has_block:
-                top = _highest_point(shape)
+            solids = tuple(now[i] for i in parts)
+            key = (*parts, *map(id, solids))
+            hit = self._measured.get(key)
+            if hit is not None and all(a is b for a, b in zip(hit[0], solids, strict=True)):
+                _, top, m = hit
+            else:
+                top, m = self._measure_component(solids, has_block)
+            measured[key] = (solids, top, m)
+            if top is not None:
                 tops.update({i: top for i in parts if i < self.blocks})
-            clipped = shape ^ self._field_prism(shape)
-            if clipped.is_empty():
+            if m is None:
                 continue
-            m = measure_state(clipped, ground_z=0.0)
             if m.height > best[0]:
                 best = (m.height, m.covered_area, segments, has_block, m.highest_point)
+        self._measured = measured
         last = self.inside[-1] + self.outside[-1] if self.inside else 0.0
         return BuildMeasures(on_structure, on_table, float(sum(self.inside)), float(sum(self.outside)), *best,
                              block_tops=tuple(tops[i] for i in range(self.blocks)),
                              segment_outside_share=self.outside[-1] / last if last > 0 else 0.0)
+
+    def _measure_component(self, solids: tuple[m3d.Manifold, ...], has_block: bool
+                           ) -> tuple[tuple[float, float, float] | None, StateMeasures | None]:
+        """A component's top (where it holds a block, else None) and the measures of it clipped to the field (None
+        where nothing of it lies inside)."""
+        shape = m3d.Manifold.batch_boolean(list(solids), m3d.OpType.Add) if len(solids) > 1 else solids[0]
+        top = _highest_point(shape) if has_block else None
+        clipped = shape ^ self._field_prism(shape)
+        return top, None if clipped.is_empty() else measure_state(clipped, ground_z=0.0)
 
 
 def _highest_point(solid: m3d.Manifold) -> tuple[float, float, float]:

@@ -89,3 +89,34 @@ def test_the_measures_follow_the_solids_now() -> None:
     assert c.measures([sagged]).tallest_height == pytest.approx(0.169)
     with pytest.raises(ValueError, match="expected 1 segment solids, got 0"):
         c.measures([])
+
+
+def test_a_component_whose_solids_stayed_is_not_measured_again_and_the_measures_are_the_same(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 34: two columns on two blocks grown in turn; after every print the measures equal those of the same
+    contacts measured afresh; the column not printed on is taken from the last measures, one that moved is not."""
+    import dataclasses
+
+    c = Contacts.start([at(-0.85, -0.1, 0.045), at(-0.65, 0.1, 0.045)], FIELD_C, FIELD_S)
+    calls: list[int] = []
+    measure = Contacts._measure_component
+    monkeypatch.setattr(Contacts, "_measure_component",
+                        lambda self, solids, has_block: calls.append(len(solids)) or measure(self, solids, has_block))
+    now: list[m3d.Manifold] = []
+    for k in range(6):
+        x, y = (-0.85, -0.1) if k % 2 == 0 else (-0.65, 0.1)
+        seg = at(x, y, 0.045 + 0.089 * (k // 2 + 1))
+        c.add_segment(seg, now)
+        now.append(seg)
+        calls.clear()
+        got = c.measures(now)
+        assert len(calls) == (2 if k == 0 else 1)  # the other column's component came from the last measures
+        fresh = dataclasses.replace(c)  # the same parts, nothing measured yet
+        assert not fresh._measured
+        assert fresh.measures(now) == got
+        assert got.block_tops[k % 2][2] == pytest.approx(0.09 + 0.089 * (k // 2 + 1))
+    calls.clear()
+    now[0] = at(-0.85, -0.1, 0.134 - 0.01)  # the first column's lowest segment sagged: that column is measured again
+    got = c.measures(now)
+    assert calls == [4]  # its block and its 3 segments, the other column from the last measures
+    assert dataclasses.replace(c).measures(now) == got
