@@ -51,6 +51,8 @@ Units are SI; gravity is -z.
 
 from __future__ import annotations
 
+import bisect
+import itertools
 import logging
 import math
 from dataclasses import dataclass, field
@@ -228,22 +230,33 @@ def particles_in_box(size: object, frame: object, spacing: float) -> np.ndarray:
 
 
 def _inside_grid(solid: m3d.Manifold, lo: np.ndarray, hi: np.ndarray, spacing: float) -> np.ndarray:
+    """The cell centres of the grid over ``lo..hi`` that lie inside ``solid`` (n, 3): per column one ray cast down,
+    a point inside where the winding of the hits above it is positive. In Python floats per column (a column has a
+    few hits: numpy's per-call overhead was most of the time, issue 34), the same points as the vectorised form."""
     xs, ys, zs = _grid(lo, hi - lo, spacing, 1)
+    neg_z = (-zs).tolist()
+    zl = zs.tolist()
+    top, bottom = float(hi[2] + 1.0), float(lo[2] - 1.0)
     out: list[tuple[float, float, float]] = []
-    for x in xs:
-        for y in ys:
-            hits = solid.ray_cast((x, y, hi[2] + 1.0), (x, y, lo[2] - 1.0))
+    for x in xs.tolist():
+        for y in ys.tolist():
+            hits = solid.ray_cast((x, y, top), (x, y, bottom))
             if not hits:
                 continue
             # winding along the downward ray: +1 entering (normal up), -1 leaving; inside where the sum above > 0
-            hz = np.array([h.position[2] for h in hits])
-            sign = np.sign([h.normal[2] for h in hits])
-            order = np.argsort(-hz, kind="stable")
-            hz, wind = hz[order], np.cumsum(sign[order])
-            above = np.searchsorted(-hz, -zs, side="left")  # hits strictly above each z
-            inside = np.where(above > 0, wind[np.maximum(above - 1, 0)], 0) > 0
-            out.extend((x, y, z) for z in zs[inside])
+            down = sorted(((-h.position[2], _sign(h.normal[2])) for h in hits), key=lambda hit: hit[0])
+            neg_hz = [d for d, _ in down]  # ascending: the hits from the top down
+            wind = list(itertools.accumulate(w for _, w in down))
+            for k, nz in enumerate(neg_z):
+                above = bisect.bisect_left(neg_hz, nz)  # hits strictly above z
+                if above > 0 and wind[above - 1] > 0:
+                    out.append((x, y, zl[k]))
     return np.array(out, dtype=np.float64).reshape(-1, 3)
+
+
+def _sign(v: float) -> float:
+    """``np.sign`` of a float."""
+    return 1.0 if v > 0 else -1.0 if v < 0 else 0.0 if v == 0 else math.nan
 
 
 def particles_in_solid(solid: m3d.Manifold, spacing: float) -> np.ndarray:

@@ -328,3 +328,46 @@ def test_a_creeping_segment_is_not_at_rest() -> None:
     above[2, 3] = 0.09
     held.add_segment(particles_in_box((0.09, 0.09, 0.09), above, 0.02), link_distance=0.03)
     assert held.settle().rested
+
+
+def _inside_grid_vectorised(solid: m3d.Manifold, lo: np.ndarray, hi: np.ndarray, spacing: float) -> np.ndarray:
+    """The particle grid's inside test as it was before issue 34 (numpy per column)."""
+    from simulation.sim.deformation import _grid
+
+    xs, ys, zs = _grid(lo, hi - lo, spacing, 1)
+    out: list[tuple[float, float, float]] = []
+    for x in xs:
+        for y in ys:
+            hits = solid.ray_cast((x, y, hi[2] + 1.0), (x, y, lo[2] - 1.0))
+            if not hits:
+                continue
+            hz = np.array([h.position[2] for h in hits])
+            sign = np.sign([h.normal[2] for h in hits])
+            order = np.argsort(-hz, kind="stable")
+            hz, wind = hz[order], np.cumsum(sign[order])
+            above = np.searchsorted(-hz, -zs, side="left")
+            inside = np.where(above > 0, wind[np.maximum(above - 1, 0)], 0) > 0
+            out.extend((x, y, z) for z in zs[inside])
+    return np.array(out, dtype=np.float64).reshape(-1, 3)
+
+
+def test_the_particle_grid_in_python_floats_is_the_vectorised_one_bit_for_bit() -> None:
+    """Issue 34: turned boxes, their unions and differences (holes, two parts), grown states, three spacings."""
+    from geometry_service.lib.scenarios import grow_state
+    from simulation.sim.deformation import _inside_grid
+
+    rng = np.random.default_rng(34)
+    solids = [grow_state(np.random.default_rng(s), segments=4).solid for s in range(2)]
+    for _ in range(12):
+        b = m3d.Manifold.cube(tuple(rng.uniform(0.01, 0.06, 3)), True).rotate(tuple(rng.uniform(0, 90, 3)))
+        c = m3d.Manifold.cube(tuple(rng.uniform(0.01, 0.04, 3)), True).translate(tuple(rng.uniform(-0.03, 0.03, 3)))
+        solids += [b, b + c] + ([] if (b - c).is_empty() else [b - c])
+    points = 0
+    for solid in solids:
+        lo, hi = (np.asarray(v, dtype=np.float64) for v in np.asarray(solid.bounding_box()).reshape(2, 3))
+        for h in (0.02, 0.01, 0.004):
+            got, want = _inside_grid(solid, lo, hi, h), _inside_grid_vectorised(solid, lo, hi, h)
+            assert got.shape == want.shape and got.dtype == want.dtype
+            np.testing.assert_array_equal(got, want)
+            points += len(got)
+    assert points > 10_000
