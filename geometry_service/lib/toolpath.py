@@ -18,6 +18,7 @@ from __future__ import annotations
 import bisect
 import logging
 import math
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import manifold3d as m3d
@@ -76,44 +77,56 @@ def plan(result: Printability, params: PrintParams | None = None) -> ToolPath:
     if lines > MAX_PATH_LINES:
         raise GeometryInputError(f"expected a tool path of at most {MAX_PATH_LINES} lines, got about {lines:.0f} "
                                  f"({n} layers of {p.layer_height} m, bead width {p.bead_width} m)")
-    heights = z0 + (np.arange(n) + 0.5) * p.layer_height  # each layer's section is cut through its middle
-    tops = heights + 0.5 * p.layer_height  # and printed with the nozzle tip at its top, on the bead it lays
-    if heights[-1] >= z1:  # a segment thinner than one layer: one layer through its middle, up to its top
-        heights, tops = np.array([0.5 * (z0 + z1)]), np.array([z1])
-    points: list[np.ndarray] = [np.zeros((1, 3))]
+    xys: list[np.ndarray] = []
     flags: list[np.ndarray] = [np.zeros(1, dtype=bool)]
-    layers: list[np.ndarray] = [np.full(1, -1)]
+    counts: list[int] = []
     used: list[float] = []
-    for k, z in enumerate(heights):
-        section = seg.slice(float(z))
-        if section.is_empty():
-            continue
-        xy, ext = _layer_moves(section, p.bead_width, vertical=bool(k % 2))
-        if len(xy) == 0:
-            continue
-        used.append(float(tops[k]))
-        points.append(np.column_stack([xy, np.full(len(xy), tops[k])]))
+    for top, xy, ext in _layers(seg, z0, z1, n, p):
+        used.append(top)
+        xys.append(xy)
         flags.append(ext)
-        layers.append(np.full(len(xy), len(used) - 1))
+        counts.append(len(xy))
     if not used:
         raise NotPrintable("expected a segment with at least one non-empty layer, got none",
                            extra={"reason": "no_layers"})
-    end = points[-1][-1].copy()  # off the last layer straight up the build direction, clear of the segment's top
-    end[2] = z1 + p.retract_height
-    points.append(end[None, :])
+    # the action pose, the layers' moves at their tops, then off the last layer straight up the build direction,
+    # clear of the segment's top
+    local = np.zeros((sum(counts) + 2, 3))
+    local[1:-1, :2] = np.concatenate(xys)
+    local[1:-1, 2] = np.repeat(used, counts)
+    local[-1, :2], local[-1, 2] = local[-2, :2], z1 + p.retract_height
     flags.append(np.zeros(1, dtype=bool))
-    layers.append(np.full(1, -1))
-    local = np.vstack(points)
+    layers = np.full(len(local), -1)
+    layers[1:-1] = np.repeat(np.arange(len(used)), counts)
     extrude = np.concatenate(flags)
     step = np.linalg.norm(np.diff(local, axis=0), axis=1)
     ext_len = float(step[extrude[1:]].sum())
     travel_len = float(step[~extrude[1:]].sum())
     return ToolPath(
-        positions=to_frame(local, result.candidate.layer_frame), extrude=extrude, layer=np.concatenate(layers),
+        positions=to_frame(local, result.candidate.layer_frame), extrude=extrude, layer=layers,
         layer_heights=np.asarray(used), quaternion=result.candidate.quaternion, extrude_length=ext_len,
         travel_length=travel_len, print_time=ext_len / p.feed_rate + travel_len / p.travel_rate,
         volume=result.segment_volume, layer_frame=result.candidate.layer_frame,
     )
+
+
+def _layers(seg: m3d.Manifold, z0: float, z1: float, n: int, p: PrintParams,
+            moves: Callable[[m3d.CrossSection, float, bool], tuple[np.ndarray, np.ndarray]] | None = None
+            ) -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
+    """The ``n`` layers of ``seg`` (layer frame, z from ``z0`` to ``z1``) that have moves, bottom up: their top (where
+    the nozzle tip runs), ``xy : (m, 2)`` and ``extrude : (m,)`` (:func:`_layer_moves`, or ``moves``), alternating
+    the infill's direction."""
+    heights = z0 + (np.arange(n) + 0.5) * p.layer_height  # each layer's section is cut through its middle
+    tops = heights + 0.5 * p.layer_height  # and printed with the nozzle tip at its top, on the bead it lays
+    if heights[-1] >= z1:  # a segment thinner than one layer: one layer through its middle, up to its top
+        heights, tops = np.array([0.5 * (z0 + z1)]), np.array([z1])
+    for k, z in enumerate(heights):
+        section = seg.slice(float(z))
+        if section.is_empty():
+            continue
+        xy, ext = (moves or _layer_moves)(section, p.bead_width, bool(k % 2))
+        if len(xy):
+            yield float(tops[k]), xy, ext
 
 
 def _layer_moves(section: m3d.CrossSection, bead: float, vertical: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -184,13 +197,11 @@ def _infill(loops: list[np.ndarray], spacing: float, vertical: bool) -> np.ndarr
     if not hits or len(hits) % 2:
         return np.zeros((0, 2, 2))
     hits.sort()  # by line, then along it (a tie in both is the same crossing: the order of ties does not matter)
-    rows: list[list[list[float]]] = []
+    flat: list[float] = []  # x0, y0, x1, y1 of each line
     for (k0, _, start), (k1, _, end) in zip(hits[0::2], hits[1::2], strict=True):
         if k0 != k1:  # cannot happen for closed loops; be safe
             return np.zeros((0, 2, 2))
         if abs(end - start) > LENGTH_EPS:
             lvl = levels[k0]
-            p0, p1 = [0.0, 0.0], [0.0, 0.0]
-            p0[u], p1[u], p0[w], p1[w] = start, end, lvl, lvl
-            rows.append([p0, p1])
-    return np.array(rows, dtype=np.float64).reshape(-1, 2, 2)
+            flat += (lvl, start, lvl, end) if vertical else (start, lvl, end, lvl)
+    return np.array(flat, dtype=np.float64).reshape(-1, 2, 2)

@@ -1,6 +1,6 @@
 """The tool path's layer moves in Python floats (issue 34) against the vectorised form they replaced, bit for bit: the
 infill of random loops (holes, several loops, both directions, edges along the scan lines, a section thinner than a
-bead) and whole tool paths of random printable candidates on grown states."""
+bead) and whole tool paths of random printable candidates on grown states (against the plan as it was)."""
 
 from __future__ import annotations
 
@@ -8,12 +8,13 @@ import math
 
 import manifold3d as m3d
 import numpy as np
-import pytest
 
 from geometry_service.lib import toolpath
-from geometry_service.lib.printability import evaluate
+from geometry_service.lib.candidate import to_frame
+from geometry_service.lib.printability import Printability, evaluate
 from geometry_service.lib.scenarios import grow_state, random_supported_candidate
 from geometry_service.lib.tolerances import LENGTH_EPS, PrintParams
+from geometry_service.lib.toolpath import ToolPath
 
 
 def _infill_vectorised(loops: list[np.ndarray], spacing: float, vertical: bool) -> np.ndarray:
@@ -73,6 +74,37 @@ def _layer_moves_vectorised(section: m3d.CrossSection, bead: float, vertical: bo
     return np.vstack(xy), np.concatenate(ext)
 
 
+def _plan_before(result: Printability, p: PrintParams) -> ToolPath:
+    """:func:`toolpath.plan` as it was before issue 34 (a layer's points stacked per layer), for a printable
+    candidate."""
+    seg = result.segment_layer
+    assert result.printable and seg is not None
+    bb = seg.bounding_box()
+    z0, z1 = float(bb[2]), float(bb[5])
+    n = max(1, math.floor((z1 - z0) / p.layer_height + 1e-9))
+    points, flags, layers = [np.zeros((1, 3))], [np.zeros(1, dtype=bool)], [np.full(1, -1)]
+    used: list[float] = []
+    for top, xy, ext in toolpath._layers(seg, z0, z1, n, p, _layer_moves_vectorised):
+        used.append(top)
+        points.append(np.column_stack([xy, np.full(len(xy), top)]))
+        flags.append(ext)
+        layers.append(np.full(len(xy), len(used) - 1))
+    end = points[-1][-1].copy()
+    end[2] = z1 + p.retract_height
+    points.append(end[None, :])
+    flags.append(np.zeros(1, dtype=bool))
+    layers.append(np.full(1, -1))
+    local = np.vstack(points)
+    extrude = np.concatenate(flags)
+    step = np.linalg.norm(np.diff(local, axis=0), axis=1)
+    ext_len, travel_len = float(step[extrude[1:]].sum()), float(step[~extrude[1:]].sum())
+    return ToolPath(positions=to_frame(local, result.candidate.layer_frame), extrude=extrude,
+                    layer=np.concatenate(layers), layer_heights=np.asarray(used),
+                    quaternion=result.candidate.quaternion, extrude_length=ext_len, travel_length=travel_len,
+                    print_time=ext_len / p.feed_rate + travel_len / p.travel_rate, volume=result.segment_volume,
+                    layer_frame=result.candidate.layer_frame)
+
+
 def _random_sections(rng: np.random.Generator, n: int) -> list[m3d.CrossSection]:
     """Sections as the slicer meets them: turned rectangles, unions and differences of them (holes, several
     islands), circles, slivers thinner than a bead."""
@@ -119,7 +151,7 @@ def test_infill_and_layer_moves_equal_the_vectorised_form_bit_for_bit() -> None:
     assert lines > 1000  # the sections had infill to compare
 
 
-def test_tool_paths_of_random_candidates_are_as_before(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_tool_paths_of_random_candidates_are_as_before() -> None:
     rng = np.random.default_rng(3434)
     params = PrintParams()
     results = []
@@ -131,8 +163,7 @@ def test_tool_paths_of_random_candidates_are_as_before(monkeypatch: pytest.Monke
                 results.append(r)
     assert len(results) >= 30
     got = [toolpath.plan(r, params) for r in results]
-    monkeypatch.setattr(toolpath, "_layer_moves", _layer_moves_vectorised)
-    want = [toolpath.plan(r, params) for r in results]
+    want = [_plan_before(r, params) for r in results]
     for g, w in zip(got, want, strict=True):
         for field in ("positions", "extrude", "layer", "layer_heights"):
             _same(getattr(g, field), getattr(w, field))
