@@ -190,6 +190,19 @@ class StackOracle:
         return None
 
 
+class GoalStackOracle(StackOracle):
+    """The stack oracle for case A's goal env (``deepbuilder/BlockStackingGoal*``, a ``Dict`` observation): every
+    drop at the goal's x, y (``desired_goal``'s first two values, normalised as the action spans the field), the
+    least clearance, the block straight."""
+
+    def reset(self, obs: Any, info: dict[str, Any]) -> None:
+        self.xy = np.asarray(obs["desired_goal"][:2], dtype=np.float32)
+
+    def act(self, obs: Any) -> np.ndarray:
+        self.xy = np.asarray(obs["desired_goal"][:2], dtype=np.float32)
+        return np.array([self.xy[0], self.xy[1], -1.0, 0.0, 0.0, 0.0], dtype=np.float32)
+
+
 class AsModel:
     """A :class:`Policy` as :func:`agent.evaluate.evaluate` plays a model: ``predict`` for the action, and the
     hooks ``on_reset`` / ``on_step`` that let a scripted policy read the reset's and each step's info."""
@@ -219,6 +232,8 @@ def oracle_for(case: Case, env: Any) -> Policy | None:
         return BlockAimOracle(cfg) if getattr(base, "aim", "field") == "block" else PrintOracle(cfg)
     config = getattr(base, "config", None) or {}
     relative = config.get("action_mode") == "pose" and config.get("pose_height") == "structure"
+    if relative and hasattr(base, "compute_reward"):  # the goal env: its goal, not the tallest stack
+        return GoalStackOracle()
     return StackOracle() if relative and getattr(base, "observe", "") == "heights+tip" else None
 
 

@@ -14,6 +14,8 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
+from agent.baselines import GoalStackOracle, oracle_for
+from agent.cases import CASE_A
 from agent.envs import ENV_IDS
 from agent.envs.goal_stacking import BlockStackingGoalEnv, reach_blocks
 
@@ -22,10 +24,9 @@ LOCAL = "deepbuilder/BlockStackingGoalLocal-v0"
 
 
 def drop_at_goal(obs: dict[str, np.ndarray]) -> np.ndarray:
-    """The scripted policy: the structure action at the goal's x, y (the desired goal's first two values, as the
-    pose action spans the field), the least clearance, no lean, no turn."""
-    d = obs["desired_goal"]
-    return np.array([d[0], d[1], -1.0, 0.0, 0.0, 0.0], dtype=np.float32)
+    """The scripted policy (agent.baselines.GoalStackOracle, the goal env's oracle): the structure action at the goal's
+    x, y, the least clearance, no lean, no turn."""
+    return GoalStackOracle().act(obs)
 
 
 def play(env: BlockStackingGoalEnv, seed: int, policy: Any, options: dict | None = None
@@ -77,6 +78,18 @@ def test_drops_at_the_goal_meet_it_and_replay_bit_equal(env_id: str, env_kwargs:
     assert obs_a[0]["observation"].shape == (148,)  # heights and the tip, noised
     assert info_c[0]["goal"]["x"] != goal["x"]  # another seed, another goal
     assert not np.array_equal(obs_c[0]["desired_goal"], obs_a[0]["desired_goal"])
+
+
+def test_the_goal_envs_oracle_drops_at_the_goal() -> None:
+    env = gym.make(LOCAL, goal_blocks=3)
+    try:
+        oracle = oracle_for(CASE_A, env)
+        assert isinstance(oracle, GoalStackOracle)
+        obs, info = env.reset(seed=5)
+        oracle.reset(obs, info)
+        np.testing.assert_array_equal(oracle.act(obs)[:2], obs["desired_goal"][:2])
+    finally:
+        env.close()
 
 
 def test_random_actions_mostly_miss_a_small_goal() -> None:
