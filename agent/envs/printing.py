@@ -96,7 +96,7 @@ def objects_vector(blocks: list[Any], block_tops: tuple[tuple[float, ...], ...],
     return out
 
 #: the encoders' output sizes for an SDF of ``shape`` (the scene's ``simulation.state.encoders``)
-_CP_RANKS = {"cp1": 1, "cp4": 4, "cp12": 12}
+_CP_RANKS = {"cp1": 1, "cp4": 4, "cp12": 12, "cp4t": 4}
 _CAE_SIZES = {"cae144": 144, "cae256": 256}
 
 

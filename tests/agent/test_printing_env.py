@@ -153,3 +153,16 @@ def test_the_heights_encoder_gives_a_256_value_observation() -> None:
         assert obs.reshape(16, 16)[int((x - fx + sx / 2) / sx * 16), int((y - fy + sy / 2) / sy * 16)] > 0.085
     finally:
         env.close()
+
+
+def test_every_encoder_of_the_scene_has_its_observation_size_in_the_env() -> None:
+    from simulation.state.encoders import ENCODERS
+
+    sizes = {name: observation_size(name) for name in ENCODERS}  # raises for an encoder the env does not know
+    assert sizes["cp4t"] == sizes["cp4"] == 768
+    env = gym.make("deepbuilder/PrintingLocal-v0", config={**CONFIG, "encoder": "cp4t"}, obs_noise_std=0.0)
+    try:
+        obs, _ = env.reset(seed=5)
+        assert obs.shape == env.observation_space.shape == (768,) and np.abs(obs).max() > 0
+    finally:
+        env.close()
