@@ -2,9 +2,10 @@
 
 Why: a SAC actor outputs ``tanh(u)``, ``u ~ N(mu(s), sigma(s))``. Where the critic's gradient points past the
 action box's bound the mean ``mu`` grows without limit; ``tanh'(mu)`` then goes to zero and with it every gradient
-that could bring the policy back. Case A's learners (issue 30) end there: the final models of four of five seeds
-sat at the box's corner (x, y, clearance, lean and yaw all beyond +-0.9), three of them dropping every block just
-off the play field, where nothing stacks (``bench/action_saturation.py``). Haarnoja et al.'s original SAC code
+that could bring the policy back. Case A's learners (issue 30) end there: the final models of the tall plan's five
+seeds sat at the box's corner (+1, -1), 25-76 % of their action values beyond +-0.95, two of them dropping every
+block just off the play field, where nothing stacks (``bench/action_saturation.py``); with ``coef`` 0.1 the same
+seeds' final stacks rose from a median of 2.0 to 9.6 blocks (``bench/RESULTS.md``). Haarnoja et al.'s original SAC code
 (``haarnoja/sac``, ``GaussianPolicy(reg=1e-3)``: the Gaussian's parameters regularised) had such a term; SB3 and
 sbx dropped it. Here the actor loss is
 
