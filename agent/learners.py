@@ -11,6 +11,7 @@ when an sbx learner is asked for.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -38,7 +39,7 @@ def check(backend: str, algo: str) -> None:
 
 def check_mean_reg(backend: str, algo: str, coef: float) -> None:
     """Raise ``ValueError`` unless ``coef`` is 0, or > 0 with sbx's SAC (the only learner with the term)."""
-    if not coef >= 0 or coef == float("inf"):
+    if not (math.isfinite(coef) and coef >= 0):
         raise ValueError(f"expected a mean regularisation coefficient >= 0 (e.g. 1e-3), got {coef}")
     if coef and (backend, algo) != ("sbx", "sac"):
         raise ValueError(f"expected backend sbx and algo sac with a mean regularisation (its actor loss term is "

@@ -56,8 +56,6 @@ def mean_regularised_sac(coef: float) -> type[SAC]:
         raise ValueError(f"expected a mean regularisation coefficient > 0, got {coef}")
 
     class MeanRegularisedSAC(SAC):
-        mean_reg = coef
-
         @classmethod
         def update_actor_and_temperature(cls, actor_state: Any, qf_state: Any, ent_coef_state: Any,
                                          observations: jax.Array, target_entropy: Any, key: jax.Array) -> Any:
