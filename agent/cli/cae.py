@@ -83,6 +83,29 @@ def add_parser(sub: Any) -> None:
         print(json.dumps(out, indent=1))
         return 0
 
+    def standardise(args: argparse.Namespace) -> int:
+        if args.count < 2:
+            raise fail(ValueError(f"expected --count >= 2 states, got {args.count}"), "standardise")
+        from simulation.state.cae import load_weights, read_metadata, set_latent_stats
+        from simulation.state.data import CAEDataset
+        from simulation.state.train_cae import latent_stats
+
+        try:
+            meta = read_metadata(args.weights)
+            ds = CAEDataset(args.data, args.split)
+            model, _ = load_weights(args.weights, latent=meta.latent, grid_shape=ds.grid_shape,
+                                    grid_bounds=ds.grid_bounds)  # refuses data on another grid
+            mean, std = latent_stats(model, ds, count=args.count)
+            n = min(args.count, len(ds))
+            new = set_latent_stats(args.weights, mean, std, out=args.out,
+                                   source=f"{n} clean {args.split} states of {Path(args.data).name}")
+        except (ValueError, OSError) as exc:
+            raise fail(exc, "standardise") from None
+        print(json.dumps({"weights": str(args.out or args.weights), "states": n, "sha256": new.weights_sha256,
+                          "mean_abs_mean": float(abs(mean).mean()), "std_min": float(std.min()),
+                          "std_max": float(std.max())}))
+        return 0
+
     def encode(args: argparse.Namespace) -> int:
         from simulation.state.compare import encode_file
 
@@ -176,6 +199,16 @@ def add_parser(sub: Any) -> None:
                       "(checked)", formatter_class=Formatter)
     i.add_argument("weights", nargs="*", help="weights files (default: the shipped ones, simulation/state/weights)")
     i.set_defaults(fn=info)
+
+    st = cs.add_parser("standardise", help="measure a weights file's latent (mean and std per unit) on data states "
+                       "and write them into its metadata, so that the cae encoder gives the latent standardised",
+                       formatter_class=Formatter)
+    st.add_argument("weights", help="the weights file (rewritten in place unless --out; its sha256 stays)")
+    st.add_argument("--data", required=True, help="a data folder of `deepbuilder cae generate` on the same grid")
+    st.add_argument("--split", choices=("train", "val"), default="train", help="which states")
+    st.add_argument("--count", type=int, default=1000, help="states to measure on, at most")
+    st.add_argument("--out", default=None, help="write the file here instead")
+    st.set_defaults(fn=standardise)
 
     n = cs.add_parser("encode", help="a state mesh file (STL, OBJ, PLY, GLB: scene frame, metres) or an SDF .npy "
                       "(64^3) -> the encoding as JSON", formatter_class=Formatter)

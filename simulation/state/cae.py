@@ -36,6 +36,12 @@ and the sha256 of the state dict (:func:`weights_sha256`); loading recomputes th
 the latent size against what the caller expects, with a :class:`WeightsError` (a ``ValueError``) otherwise.
 The project ships trained weights in ``simulation/state/weights`` (see
 :data:`simulation.state.encoders.SHIPPED_WEIGHTS_DIR`).
+
+Latent statistics (issue 30): the raw bottleneck is not scaled for a learner (the shipped CAE-144's values reach
+13.5, mean magnitude 4.2, beside object features in [-1, 1], and a policy on it printed nothing). A file may hold
+``latent_mean`` and ``latent_std`` (one value per latent unit, of the clean training states' encodings,
+:func:`set_latent_stats`; outside the hashed state dict, so the weights' sha256 is unchanged); the ``cae`` encoder
+then gives ``(z - mean) / std`` and decodes the inverse.
 """
 
 from __future__ import annotations
@@ -279,10 +285,16 @@ class CAEMetadata:
     arch: str = "paper"
     #: the SDF's truncation (m) the model was trained on; None: the whole SDF
     truncation: float | None = None
+    #: per latent unit, the mean and standard deviation of the training states' encodings (None: not measured)
+    latent_mean: tuple[float, ...] | None = None
+    latent_std: tuple[float, ...] | None = None
+    latent_stats_from: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["grid_shape"], d["channels"] = list(self.grid_shape), list(self.channels)
+        for k in ("latent_mean", "latent_std"):
+            d[k] = None if d[k] is None else list(d[k])
         return d
 
     @classmethod
@@ -300,10 +312,24 @@ class CAEMetadata:
                        metrics={str(k): float(v) for k, v in dict(d.get("metrics", {})).items()},
                        parameters=int(d.get("parameters", 0)), torch_version=str(d.get("torch_version", "")),
                        format=str(d.get("format", FORMAT)), arch=str(d.get("arch", "paper")),
-                       truncation=None if d.get("truncation") is None else float(d["truncation"]))
+                       truncation=None if d.get("truncation") is None else float(d["truncation"]),
+                       latent_mean=_stats(d.get("latent_mean"), int(d["latent"]), "latent_mean"),
+                       latent_std=_stats(d.get("latent_std"), int(d["latent"]), "latent_std", positive=True),
+                       latent_stats_from=str(d.get("latent_stats_from", "")))
         except (KeyError, TypeError, ValueError) as exc:
             raise WeightsError(f"{path}: expected CAE metadata with latent, grid_shape, grid_bounds, data_recipe, "
                                f"seed and weights_sha256, got a bad or missing field ({exc!r})") from None
+
+
+def _stats(v: Any, latent: int, name: str, positive: bool = False) -> tuple[float, ...] | None:
+    """A metadata statistics vector of ``latent`` finite floats (``> 0`` where ``positive``), or None."""
+    if v is None:
+        return None
+    a = np.asarray(v, dtype=np.float64)
+    if a.shape != (latent,) or not np.all(np.isfinite(a)) or (positive and not np.all(a > 0)):
+        raise ValueError(f"{name}: expected {latent} finite values{' > 0' if positive else ''}, got shape "
+                         f"{a.shape}")
+    return tuple(float(x) for x in a)
 
 
 def _triple(v: Any) -> tuple[int, int, int]:
@@ -344,6 +370,28 @@ def save_weights(model: Autoencoder, path: Path | str, *, grid_bounds: Sequence[
     torch.save({"format": FORMAT, "metadata": meta.to_dict(), "state_dict": sd}, Path(path))
     logger.info("saved CAE-%d weights to %s (sha256 %s)", model.latent, path, meta.weights_sha256[:12])
     return meta
+
+
+def set_latent_stats(path: Path | str, mean: Sequence[float] | np.ndarray, std: Sequence[float] | np.ndarray,
+                     source: str, out: Path | str | None = None) -> CAEMetadata:
+    """Write ``mean, std : (latent,)`` (of encodings, see :func:`simulation.state.train_cae.latent_stats`) into the
+    metadata of the weights file ``path`` (to ``out``, default in place); the state dict and its sha256 stay as they
+    are. ``source`` says which states they were measured on. :class:`WeightsError` for a bad file or statistics."""
+    p = Path(path)
+    sd, meta = _read(p)
+    try:
+        d = {**meta.to_dict(), "latent_mean": [float(x) for x in np.asarray(mean).reshape(-1)],
+             "latent_std": [float(x) for x in np.asarray(std).reshape(-1)], "latent_stats_from": str(source)}
+        _stats(d["latent_mean"], meta.latent, "latent_mean")
+        _stats(d["latent_std"], meta.latent, "latent_std", positive=True)
+    except ValueError as exc:
+        raise WeightsError(f"{p}: {exc}") from None
+    new = CAEMetadata.from_dict(d, p)
+    target = p if out is None else Path(out)
+    tmp = target.with_name(target.name + ".tmp")
+    torch.save({"format": FORMAT, "metadata": new.to_dict(), "state_dict": sd}, tmp)
+    tmp.replace(target)  # never a half-written weights file
+    return new
 
 
 def read_metadata(path: Path | str) -> CAEMetadata:

@@ -17,7 +17,9 @@ name       values out    what
 ``cp4t``   3 x 64 x 4    CP rank 4 of the SDF truncated at 3 voxels (``clip(sdf, -t, t)``, t = 3 of the grid's
                          largest voxel edge: 24.8 mm on the printing scene's grid, the shipped ``cae144``'s), so that
                          the scene computes only the band (issue 34); no weights, needs the grid's extent
-``cae144`` 144           the paper's CAE bottleneck (:mod:`simulation.state.cae`); shipped weights or a file
+``cae144`` 144           the paper's CAE bottleneck (:mod:`simulation.state.cae`); shipped weights or a file;
+                         standardised per unit by the training states' mean and std where the file holds them
+                         (the shipped ones do: ``deepbuilder cae standardise``)
 ``cae256`` 256           the same with a 256-wide bottleneck; shipped weights or a file
 ``heights16`` 16 x 16    not the paper's: the structure's height field, per cell of a 16 x 16 grid over the play
                          field the z of its highest surface (:class:`HeightsEncoder`); no weights
@@ -478,6 +480,9 @@ class CAEEncoder(Encoder):
         self._encode = cae.frozen_encoder(model)  # the same values, 1.5-2.5x faster at batch 1 (issue 34)
         self.metadata: CAEMetadata = meta
         self.latent = self.size = latent
+        # the latent standardised by its training states' statistics, where the file holds them (issue 30)
+        self._mean = None if meta.latent_mean is None else np.asarray(meta.latent_mean, dtype=np.float32)
+        self._std = None if meta.latent_std is None else np.asarray(meta.latent_std, dtype=np.float32)
         logger.info("%s: loaded %s (sha256 %s, %s)", self.name, self.weights, meta.weights_sha256[:12],
                     meta.data_recipe)
 
@@ -488,7 +493,7 @@ class CAEEncoder(Encoder):
 
     def parameters(self) -> dict[str, Any]:
         return {"latent": self.latent, "channels": list(self.metadata.channels), "arch": self.metadata.arch,
-                "truncation": self.metadata.truncation,
+                "truncation": self.metadata.truncation, "standardised": self.standardised,
                 "parameters": self._model.count_parameters(), "weights": str(self.weights),
                 "grid_bounds": self.metadata.grid_bounds, "data_recipe": self.metadata.data_recipe,
                 "seed": self.metadata.seed, "metrics": self.metadata.metrics}
@@ -496,13 +501,24 @@ class CAEEncoder(Encoder):
     def describe(self) -> dict[str, Any]:
         return {**super().describe(), "weights_sha256": self.metadata.weights_sha256}
 
+    @property
+    def standardised(self) -> bool:
+        """Whether the values out are the latent standardised, ``(z - latent_mean) / latent_std`` (the file's)."""
+        return self._mean is not None and self._std is not None
+
     def encode(self, sdf: np.ndarray) -> np.ndarray:
-        """``sdf : (64, 64, 64)`` -> ``(latent,)`` float32."""
-        return self._encode(self._check_sdf(sdf))
+        """``sdf : (64, 64, 64)`` -> ``(latent,)`` float32: the bottleneck, standardised where :attr:`standardised`."""
+        z = self._encode(self._check_sdf(sdf))
+        if self._mean is None or self._std is None:
+            return z
+        return ((z - self._mean) / self._std).astype(np.float32)
 
     def decode(self, z: np.ndarray) -> np.ndarray:
-        """``z : (latent,)`` -> ``(64, 64, 64)`` float32."""
-        return self._model.decode_latent(self._check_z(z))
+        """``z : (latent,)`` (as :meth:`encode` gives it) -> ``(64, 64, 64)`` float32."""
+        z = self._check_z(z)
+        if self._mean is not None and self._std is not None:
+            z = (z * self._std + self._mean).astype(np.float32)
+        return self._model.decode_latent(z)
 
 
 def shipped_weights(latent: int) -> Path | None:

@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from simulation.state.cae import ARCHS, GRID_SHAPE, Autoencoder, make_model, save_weights
+from simulation.state.cae import ARCHS, GRID_SHAPE, Autoencoder, make_model, save_weights, set_latent_stats
 from simulation.state.data import CAEDataset, Recipe, manifest_sha256
 
 logger = logging.getLogger(__name__)
@@ -60,6 +60,10 @@ TRAIN_FIELDS = ("step", "samples", "epoch", "loss", "lr", "elapsed_s", "samples_
 VAL_FIELDS = ("step", "val_mse", "val_near_mae_mm", "val_iou", "cpu_s")
 #: voxels from the surface that count as "near" in the metrics
 NEAR_VOXELS = 2.0
+#: the training states a finished run measures its latent's mean and std on (:func:`latent_stats`), at most
+LATENT_STATS_STATES = 1000
+#: the smallest std :func:`latent_stats` gives a latent unit (a unit that never moves is divided by this)
+LATENT_STD_FLOOR = 1e-6
 
 
 @dataclass
@@ -174,6 +178,26 @@ def evaluate_model(model: Autoencoder, dataset: CAEDataset, count: int | None = 
     finally:
         model.train(was_training)
     return {f"val_{k}": float(np.mean([r[k] for r in rows])) for k in rows[0]}
+
+
+@torch.inference_mode()
+def latent_stats(model: Autoencoder, dataset: CAEDataset, count: int | None = None, batch_size: int = 8
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """``(mean, std)``, each ``(latent,)`` float64: per latent unit, the mean and the standard deviation of
+    ``model``'s encodings (eval mode) of the first ``count`` clean states of ``dataset``; a std below
+    :data:`LATENT_STD_FLOOR` is raised to it (a unit that never moves is not divided by zero)."""
+    n = len(dataset) if count is None else min(count, len(dataset))
+    if n < 2:
+        raise ValueError(f"expected >= 2 states to measure the latent on, got {n}")
+    was_training = model.training
+    model.eval()
+    try:
+        zs = [model.encode(torch.from_numpy(np.stack([dataset.clean(i) for i in range(s, min(n, s + batch_size))]))
+                           [:, None]) for s in range(0, n, batch_size)]
+    finally:
+        model.train(was_training)
+    z = torch.cat(zs).double().numpy()
+    return z.mean(axis=0), np.maximum(z.std(axis=0), LATENT_STD_FLOOR)
 
 
 # ------------------------------------------------------------------------------------------------- logs
@@ -401,6 +425,9 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> dict[str, Any]:
                                  + (f", surface weight {cfg.surface_weight:g}" if cfg.surface_weight else "")
                                  + (", turns and mirrors" if cfg.augment else ""),
                      seed=cfg.seed, metrics={**metrics, "steps": float(step), "samples": float(samples)})
+        z_mean, z_std = latent_stats(model, train_set, count=LATENT_STATS_STATES)
+        set_latent_stats(weights, z_mean, z_std, source=f"{min(len(train_set), LATENT_STATS_STATES)} clean training "
+                                                    f"states of {Path(cfg.data).name}")
     writer.close()
     total = elapsed()
     out = {"step": step, "samples": samples, "loss": loss_v, "elapsed_s": total, "cpu_s": cpu(),

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 
-from simulation.state.cae import CAE, StridedCAE, load_weights, make_model, save_weights
-from simulation.state.data import Recipe, generate
+from simulation.state.cae import CAE, StridedCAE, WeightsError, load_weights, make_model, save_weights, set_latent_stats
+from simulation.state.data import CAEDataset, Recipe, generate
 from simulation.state.encoders import make_encoder
-from simulation.state.train_cae import TrainConfig, augment_batch, read_csv, train
+from simulation.state.train_cae import TrainConfig, augment_batch, latent_stats, read_csv, train
 
 BOUNDS = [[-1.0, -0.25, -0.02], [-0.5, 0.25, 0.5]]
 
@@ -84,6 +84,7 @@ def test_a_strided_truncated_run_learns_resumes_as_one_and_stops_on_cpu_time(dat
     b = [r["loss"] for r in read_csv(tmp_path / "parts" / "train.csv")]
     np.testing.assert_allclose(a, b, rtol=1e-4)  # the turns drawn per step: a resume repeats them
     _, meta = load_weights(whole["weights"], latent=144)
+    assert meta.latent_mean is not None and meta.latent_stats_from.startswith("4 clean training states")
     assert meta.arch == "strided" and "truncated at 3 voxels" in meta.data_recipe and "turns" in meta.data_recipe
     assert float(read_csv(tmp_path / "whole" / "val.csv")[-1]["cpu_s"]) > 0
     fit = train(_cfg(data, tmp_path / "fit", steps=30, train_limit=2, eval_every=1000, checkpoint_every=1000,
@@ -98,5 +99,44 @@ def test_a_strided_truncated_run_learns_resumes_as_one_and_stops_on_cpu_time(dat
 def test_the_frozen_encoder_gives_the_shipped_weights_values() -> None:
     enc = make_encoder("cae144", (64, 64, 64))  # the shipped (paper) weights, through the frozen TorchScript
     sdf = np.random.default_rng(1).normal(0.05, 0.05, (64, 64, 64)).astype(np.float32)
-    eager = enc._model.encode_grid(sdf)
+    meta = enc.metadata  # type: ignore[attr-defined]
+    eager = (enc._model.encode_grid(sdf) - np.float32(meta.latent_mean)) / np.float32(meta.latent_std)
     np.testing.assert_allclose(enc.encode(sdf), eager, rtol=1e-5, atol=1e-5 * float(np.abs(eager).max()))
+
+
+def test_the_latent_is_standardised_by_the_statistics_in_the_file(data: Path, tmp_path: Path) -> None:
+    """``latent_stats`` are the encodings' own mean and std; written into a file (its hash unchanged) the encoder
+    gives ``(z - mean) / std`` and decodes back what the raw latent decodes to; bad statistics are refused."""
+    torch.manual_seed(0)
+    model = make_model("strided", 144, truncation=0.0248)
+    path = tmp_path / "w.pt"
+    before = save_weights(model, path, grid_bounds=BOUNDS, data_recipe="test", seed=1)
+    raw = make_encoder("cae144", (64, 64, 64), weights=path)
+    assert not raw.standardised  # type: ignore[attr-defined]
+    ds = CAEDataset(data, "train")
+    mean, std = latent_stats(model.eval(), ds)
+    z = np.stack([raw.encode(ds.clean(i)) for i in range(len(ds))]).astype(np.float64)
+    np.testing.assert_allclose(mean, z.mean(axis=0), atol=1e-5)
+    np.testing.assert_allclose(std, np.maximum(z.std(axis=0), 1e-6), rtol=1e-4, atol=1e-6)
+    after = set_latent_stats(path, mean, std, source="the test's 4 states")
+    assert after.weights_sha256 == before.weights_sha256 and after.latent_stats_from == "the test's 4 states"
+    enc = make_encoder("cae144", (64, 64, 64), weights=path)
+    assert enc.standardised and enc.parameters()["standardised"]  # type: ignore[attr-defined]
+    sdf = ds.clean(1)
+    zs = enc.encode(sdf)
+    zr = raw.encode(sdf)  # two traced encoders agree to float32 rounding; 4 states' std magnifies it
+    np.testing.assert_allclose(zs * std + mean, zr, rtol=1e-5, atol=1e-5 * float(np.abs(zr).max()))
+    assert np.abs(zs).max() < 3.0 and not np.allclose(zs, zr, atol=0.1)  # scaled, not the raw values
+    np.testing.assert_allclose(enc.decode(zs), raw.decode(raw.encode(sdf)), atol=1e-5)
+    with pytest.raises(WeightsError, match="latent_std"):
+        set_latent_stats(path, mean, np.zeros(144), source="x")
+    with pytest.raises(WeightsError, match="latent_mean"):
+        set_latent_stats(path, mean[:10], std, source="x")
+    assert make_encoder("cae144", (64, 64, 64), weights=path).standardised  # type: ignore[attr-defined]
+
+
+def test_the_shipped_weights_are_standardised_on_their_training_states() -> None:
+    for latent in (144, 256):
+        meta = make_encoder(f"cae{latent}", (64, 64, 64)).metadata  # type: ignore[attr-defined]
+        assert meta.latent_mean is not None and meta.latent_std is not None
+        assert "640 clean train states" in meta.latent_stats_from and min(meta.latent_std) > 0

@@ -130,6 +130,18 @@ def test_encode_an_npy_and_a_mesh_file(tmp_path: Path) -> None:
         encode_file(tmp_path / "bad.npy", "cp1")
 
 
+def _other_grid(d: Path, tmp_path: Path) -> Path:
+    """A copy of the data folder ``d`` whose manifest says its grid lies 5 cm higher."""
+    import shutil
+
+    o = tmp_path / "other"
+    shutil.copytree(d, o)
+    m = json.loads((o / "manifest.json").read_text())
+    m["grid"]["bounds"] = [[v + 0.05 for v in row] for row in m["grid"]["bounds"]]
+    (o / "manifest.json").write_text(json.dumps(m))
+    return o
+
+
 def test_cli_generate_train_eval_encode(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     d, run, ev = tmp_path / "data", tmp_path / "run", tmp_path / "eval"
     assert main(["cae", "generate", "--out", str(d), "--count", "2", "--val-count", "2", "--max-segments", "1",
@@ -157,6 +169,15 @@ def test_cli_generate_train_eval_encode(tmp_path: Path, capsys: pytest.CaptureFi
     (tmp_path / "junk.pt").write_bytes(b"not a weights file")
     with pytest.raises(SystemExit, match=r"cae info: .*junk\.pt: expected a torch weights file"):
         main(["cae", "info", str(tmp_path / "junk.pt")])
+    # standardise: the statistics of the val states, to another file; the sha256 of the weights stays
+    capsys.readouterr()
+    assert main(["cae", "standardise", str(run / "cae144.pt"), "--data", str(d), "--split", "val",
+                 "--out", str(tmp_path / "std.pt")]) == 0
+    said = json.loads(capsys.readouterr().out)
+    assert said["states"] == 2 and said["sha256"] == meta["weights_sha256"]
+    assert make_encoder("cae144", weights=tmp_path / "std.pt").parameters()["standardised"]
+    with pytest.raises(SystemExit, match=r"cae standardise: .*grid mismatch"):  # data on another grid
+        main(["cae", "standardise", str(tmp_path / "std.pt"), "--data", str(_other_grid(d, tmp_path))])
     with pytest.raises(SystemExit, match="cae generate"):
         main(["cae", "generate", "--out", str(d), "--count", "1", "--workers", "1", "--no-progress"])
     with pytest.raises(SystemExit, match="cae train"):
@@ -173,7 +194,7 @@ def test_cli_help_shows_the_defaults() -> None:
         return action.choices
 
     cae = children(children(build_parser(), "cmd")["cae"], "cae_cmd")
-    assert set(cae) == {"generate", "train", "eval", "info", "encode"}
+    assert set(cae) == {"generate", "train", "eval", "info", "encode", "standardise"}
     train = cae["train"].format_help()
     assert "momentum" in train and "(default: 0.7)" in train and "default: 0.02 for sgd" in train
     assert "(default: 2)" in cae["generate"].format_help()  # --workers
