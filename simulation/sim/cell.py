@@ -21,6 +21,7 @@ import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pybullet as p
@@ -221,27 +222,38 @@ class Cell:
 
     # -- queries --------------------------------------------------------------------------------------------
     def set_joints(self, q: Joints) -> None:
-        p.resetJointStatesMultiDof(self.robot, self.arm, [[float(v)] for v in q], physicsClientId=self.client)
+        values = q.tolist() if isinstance(q, np.ndarray) else [float(v) for v in q]  # the same floats
+        p.resetJointStatesMultiDof(self.robot, self.arm, [[v] for v in values], physicsClientId=self.client)
 
-    def check(self, q: Joints) -> CollisionResult:
-        """Classify joint vector ``q : (6,)`` (holding the payload, if any) -- see the module doc."""
+    def _touching(self, q: Joints) -> tuple[list[tuple[Any, ...]], list[int]]:
+        """The robot at ``q`` after a collision pass: its contact points deeper than ``PENETRATION_TOL`` with itself
+        or a static body, and the placed bodies it meets that deep (first seen first; :meth:`_penetrates` confirms)."""
         self.set_joints(q)
         p.performCollisionDetection(physicsClientId=self.client)
-        hits_self: list[str] = []
-        hits_static: list[str] = []
-        hits_dynamic: list[str] = []
-        dynamic_bodies: list[int] = []
+        fixed: list[tuple[Any, ...]] = []
+        dynamic: list[int] = []
         for pt in p.getContactPoints(bodyA=self.robot, physicsClientId=self.client):
             if pt[8] > -PENETRATION_TOL:
                 continue
             other = pt[2]
-            if other == self.robot:
+            if other == self.robot or other in self.static:
+                fixed.append(pt)
+            elif other not in dynamic:
+                dynamic.append(other)
+        return fixed, dynamic
+
+    def check(self, q: Joints) -> CollisionResult:
+        """Classify joint vector ``q : (6,)`` (holding the payload, if any) -- see the module doc."""
+        fixed, dynamic_bodies = self._touching(q)
+        hits_self: list[str] = []
+        hits_static: list[str] = []
+        hits_dynamic: list[str] = []
+        for pt in fixed:
+            if pt[2] == self.robot:
                 names = sorted((self.link_names[pt[3]], self.link_names[pt[4]]))
                 hits_self.append("self:" + "/".join(names))
-            elif other in self.static:
-                hits_static.append(self.static[other])
-            elif other not in dynamic_bodies:
-                dynamic_bodies.append(other)
+            else:
+                hits_static.append(self.static[pt[2]])
         for other in dynamic_bodies:
             if self._penetrates(other):
                 hits_dynamic.append(f"dynamic:{self._dynamic.index(other) if other in self._dynamic else other}")
@@ -259,8 +271,11 @@ class Cell:
         return any(pt[8] <= -PENETRATION_TOL for pt in pts)
 
     def is_valid(self, q: Joints) -> bool:
-        """True when ``q`` is collision-free (the planner's validity callback)."""
-        return self.check(q).free
+        """True when ``q`` is collision-free (the planner's validity callback): :meth:`check`'s answer from the same
+        queries in the same order, without naming the hits (issue 34: a tenth of a check)."""
+        fixed, dynamic = self._touching(q)
+        penetrating = [self._penetrates(body) for body in dynamic]  # every one confirmed, as check does
+        return not fixed and not any(penetrating)
 
     def tcp_pose(self, q: Joints) -> np.ndarray:
         """``(4, 4)`` TCP pose in the world frame from the DH chain."""

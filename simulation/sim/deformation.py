@@ -351,8 +351,7 @@ class ClusterSystem:
             raise ValueError(f"expected probe_distance >= 0 (m), got {probe_distance!r}")
         near = np.zeros(0, dtype=np.int64)
         if len(self._rest):
-            found = cKDTree(self._s.x).query_ball_point(pts, r=reach + LINK_TOLERANCE)
-            near = np.unique(np.concatenate([np.asarray(f, dtype=np.int64) for f in found]))
+            near = self._near_points(pts, reach + LINK_TOLERANCE)
             if probe_pts is not None:
                 near = np.union1d(near, self._near_probes(probe_pts, probe_reach))
         start = len(self._rest)
@@ -374,13 +373,31 @@ class ClusterSystem:
         self._pack()
         return body
 
+    def _near_points(self, pts: np.ndarray, r: float) -> np.ndarray:
+        """Indices (ascending) of the particles within ``r`` (m) of one of ``pts : (n, 3)``: a tree over the particles
+        in the points' box grown by twice ``r`` only (the others lie farther in one coordinate), the same pairs
+        tested, so the same set as over all particles (issue 34: the tree over all of them was most of the time)."""
+        x = self._s.x
+        lo, hi = pts.min(axis=0) - 2.0 * r, pts.max(axis=0) + 2.0 * r
+        box = np.flatnonzero(np.all((x >= lo) & (x <= hi), axis=1))
+        if not len(box):
+            return box
+        found = cKDTree(x[box]).query_ball_point(pts, r=r)
+        return box[np.unique(np.concatenate([np.asarray(f, dtype=np.int64) for f in found]))]
+
     def _near_probes(self, probes: np.ndarray, reach: float) -> np.ndarray:
         """Indices of the particles within ``reach`` (m) of one of ``probes : (k, 3)``."""
         lo, hi = probes.min(axis=0) - reach, probes.max(axis=0) + reach
         box = np.flatnonzero(np.all((self._s.x >= lo) & (self._s.x <= hi), axis=1))
         if not len(box):
             return box
-        d, _ = cKDTree(probes).query(self._s.x[box], distance_upper_bound=reach + LINK_TOLERANCE)
+        x, r = self._s.x[box], reach + LINK_TOLERANCE
+        # a tree over the probes near those particles only (the others lie farther than r from every one in one
+        # coordinate), the same pairs tested: a few hundred probes instead of all of them (issue 34)
+        near = np.all((probes >= x.min(axis=0) - 2.0 * r) & (probes <= x.max(axis=0) + 2.0 * r), axis=1)
+        if not near.any():
+            return box[:0]
+        d, _ = cKDTree(probes[near]).query(x, distance_upper_bound=r)
         return box[np.isfinite(d)]
 
     def _pack(self) -> None:
@@ -441,12 +458,19 @@ class ClusterSystem:
 
     def displacement(self, body_id: int) -> tuple[float, float]:
         """Distance (m) the body's centre moved since it was added, and the angle (rad) of its rotation."""
+        d, angle, _ = self.motion(body_id)
+        return d, angle
+
+    def motion(self, body_id: int) -> tuple[float, float, np.ndarray]:
+        """:meth:`displacement` and :meth:`transform` from one fit (the same values as the two calls)."""
         body = self._body(body_id)
+        t = np.eye(4)
         if body.fixed:
-            return 0.0, 0.0
+            return 0.0, 0.0, t
         r, c0, c = self._fit(body)
+        t[:3, :3], t[:3, 3] = r, c - r @ c0
         q = matrix_to_quat(r)
-        return float(np.linalg.norm(c - c0)), float(2.0 * math.atan2(np.linalg.norm(q[:3]), abs(q[3])))
+        return float(np.linalg.norm(c - c0)), float(2.0 * math.atan2(np.linalg.norm(q[:3]), abs(q[3]))), t
 
     def displacements(self) -> tuple[np.ndarray, np.ndarray]:
         """Arrays (k,) of :meth:`displacement` (metres, radians) of every segment, in the order they were added."""

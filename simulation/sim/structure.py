@@ -186,9 +186,9 @@ class Structure:
         settle = self.system.settle()
         moved = False
         for s in self.segments:
-            d, ang = self.system.displacement(s.cluster)
+            d, ang, fit = self.system.motion(s.cluster)
             s.displacement, s.angle = float(d), float(ang)
-            t = self.system.transform(s.cluster) if d > MOVED_TOL or ang > MOVED_TOL else np.eye(4)
+            t = fit if d > MOVED_TOL or ang > MOVED_TOL else np.eye(4)
             # moved again only once the cluster would move its vertices more than MOVED_TOL from where they are:
             # the settle moves most segments by micrometres with every print, which left no triangle of the state
             # mesh the same from one print to the next (so no SDF could be updated where it changed, issue 34)

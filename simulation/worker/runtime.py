@@ -122,6 +122,17 @@ class WorkerRuntime:
             health = self._health(scene)
         return result, health
 
+    def _after_reply(self) -> None:
+        """The scene's :meth:`~simulation.worker.scenes.base.Scene.after_reply`, once the reply is on its way: work
+        for the next command done while the reply travels and the client thinks (issue 34). A failure there is
+        logged, not answered (the reply is sent); the next command meets the same state as without it."""
+        if self.scene is None:
+            return
+        try:
+            self.scene.after_reply()
+        except Exception:
+            logger.exception("after_reply failed")
+
     @staticmethod
     def _health(scene: Scene) -> str | None:
         try:
@@ -164,6 +175,7 @@ class WorkerRuntime:
                 finally:
                     self.busy = False
                 self._send(reply)
+                self._after_reply()
         finally:
             self._hb_stop.set()
             if self.scene is not None:

@@ -119,3 +119,23 @@ async def test_block_drop_scene_in_a_worker(worker: tuple, tmp_path: Path) -> No
     assert out["rested"] and health is None
     shot, _ = await conn.call("screenshot", {"width": 32, "height": 32}, 10)
     assert (tmp_path / "s" / shot["file"]).stat().st_size > 0
+
+
+async def test_the_printing_scenes_after_reply_runs_once_its_reply_is_sent(worker: tuple, tmp_path: Path) -> None:
+    """The worker calls the scene's ``after_reply`` after each reply: a printed act's mesh is in the cell before the
+    next act, which then spends nothing on it (issue 34)."""
+    from simulation.sim.printing_cell import action_at
+    from simulation.worker.scenes.printing_spec import PrintingConfig
+
+    conn, _, _ = worker
+    await _init(conn, tmp_path, "simulation.worker.scenes.printing:PrintingScene")
+    start, _ = await conn.call("reset", {"seed": 3}, 30)
+    x, y, _ = start["blocks"][0]["position"]
+    top, printed = start["blocks"][0]["size"][2], 0
+    cfg = PrintingConfig()
+    for _ in range(3):
+        info, _ = await conn.call("act", {"action": action_at(cfg, x, y, top + cfg.segment_size[2] / 2 - 0.01)}, 30)
+        assert info["time_s"]["state_mesh"] == pytest.approx(0.0, abs=1e-4)  # taken while the reply travelled
+        printed += info["printable"]
+        top = info["height_after"]
+    assert printed >= 2

@@ -88,6 +88,11 @@ class Scene:
     def ping(self, args: NoArgs) -> dict[str, Any]:
         return {"pong": True}
 
+    def after_reply(self) -> None:
+        """Called by the worker after each reply is sent (and before the next command is read): work that the next
+        command would otherwise do first, done off the round trip. It must not change what any command answers
+        (in-process callers never call it). Default: nothing."""
+
     def check_health(self) -> str | None:
         """Return a reason when the simulation is faulty (NaN, bodies flying off), else ``None``.
 

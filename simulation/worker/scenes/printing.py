@@ -20,8 +20,11 @@ and ``pose`` modes; values outside are clipped and ``clipped`` says so). In orde
    :mod:`simulation.sim.components`), the SDF of the structure over the play volume and its encoding
    (``encoder``).
 
-The reply carries every stage's time in ``time_s``. ``snapshot`` keeps the whole state in the worker and
-``restore`` returns to it, so that a planner can try actions on the true model and come back (issue 35).
+The reply carries every stage's time in ``time_s`` (``state_mesh``: the last print's mesh put into the cell's
+collision world, which a worker does in :meth:`PrintingScene.after_reply` once that print's reply is sent, so 0
+there; in-process, without ``after_reply``, the next use of the cell does it). ``snapshot`` keeps the whole state
+in the worker and ``restore`` returns to it, so that a planner can try actions on the true model and come back
+(issue 35).
 Reward is the client's business (``agent.rewards_printing``).
 The scene runs in-process too: ``PrintingScene(PrintingConfig(), session_dir)``.
 """
@@ -90,7 +93,10 @@ class PrintingScene(Scene):
         assert isinstance(config, PrintingConfig)
         self.cfg = config
         self.params = PrintParams()
-        self.pcell = PrintCell(config)
+        self._pcell = PrintCell(config)
+        #: the structure's mesh is set in the collision world when the cell is next used (:attr:`pcell`): a printed
+        #: act's reply does not wait for it (the worker sets it in :meth:`after_reply`)
+        self._state_mesh_pending = False
         self.grid = play_volume_grid(config)
         self.encoder: Any = None
         if config.encoder != "none":  # torch loads only with an encoder that needs it
@@ -114,7 +120,7 @@ class PrintingScene(Scene):
         self._snapshots: dict[int, _Snapshot] = {}
         self._snapshot_id = 0
         # an act before the first reset acts on the seed-0 start, measured and observed like any other
-        self.pcell.set_state_mesh(*self.structure.mesh())
+        self._pcell.set_state_mesh(*self.structure.mesh())
         self._measure()
         self._observe()
 
@@ -125,8 +131,9 @@ class PrintingScene(Scene):
         self.actions = 0
         self.structure = Structure.start(np.random.default_rng(self.seed), self.cfg)
         self.contacts = self._contacts()
-        self.pcell.set_state_mesh(*self.structure.mesh())
-        self._last_q = np.asarray(self.pcell.spec.home)
+        self._state_mesh_pending = False  # a print's mesh the cell did not take yet: the new episode's instead
+        self._pcell.set_state_mesh(*self.structure.mesh())
+        self._last_q = np.asarray(self._pcell.spec.home)
         out = self._measure()
         out["observation"] = self._observe()
         out["blocks"] = [{"size": list(b.size), "position": b.frame[:3, 3].tolist(),
@@ -138,6 +145,8 @@ class PrintingScene(Scene):
         if len(self.structure.segments) >= self.cfg.max_segments:
             raise InvalidInput(f"expected at most {self.cfg.max_segments} segments (max_segments) before a reset, "
                                f"got {len(self.structure.segments)} and one more action")
+        t_start = time.perf_counter()
+        _ = self.pcell  # the last print's mesh into the cell, where the worker did not do it after its reply
         t = [time.perf_counter()]
         raw = np.asarray(args.action, dtype=np.float64)
         a = np.clip(raw, -1.0, 1.0)
@@ -157,9 +166,9 @@ class PrintingScene(Scene):
             "segment_size": list(self.cfg.segment_size),
             "tcp_state_distance": self.structure.distance(tcp_pos),
         }
-        stages = dict.fromkeys(("ik", "check", "planning", "printability", "toolpath", "sweep", "union", "measure",
-                                "sdf", "encode"), 0.0)
-        stages["ik"] = t[1] - t[0]
+        stages = dict.fromkeys(("state_mesh", "ik", "check", "planning", "printability", "toolpath", "sweep", "union",
+                                "measure", "sdf", "encode"), 0.0)
+        stages["state_mesh"], stages["ik"] = t[0] - t_start, t[1] - t[0]
         if pose.joints is not None:
             self._last_q = pose.joints
             t0 = time.perf_counter()
@@ -178,7 +187,7 @@ class PrintingScene(Scene):
         after = self._measure() if printed else dict(before)
         stages["measure"] = time.perf_counter() - t0
         if printed:
-            self.pcell.set_state_mesh(*self.structure.mesh())
+            self._state_mesh_pending = True  # the cell's state body follows before its next use (pcell)
             info["observation"] = self._observe(stages)
         else:
             info["observation"] = self._obs
@@ -190,7 +199,7 @@ class PrintingScene(Scene):
         info.update(after)
         if not printed:  # the measures repeat the last print's: this act printed nothing, so nothing of it lies out
             info["segment_outside_share"] = 0.0
-        stages["total"] = time.perf_counter() - t[0]
+        stages["total"] = time.perf_counter() - t_start
         info["time_s"] = stages
         if self.cfg.screenshots:
             info["screenshot"] = self._screenshot(*self.cfg.screenshot_size, f"act_{self.actions:05d}",
@@ -319,6 +328,20 @@ class PrintingScene(Scene):
         name = self._screenshot(args.width, args.height, f"shot_{self.shots:05d}", at_home=args.arm == "home",
                                 colour_by=args.colour_by)
         return {"file": name, "width": args.width, "height": args.height}
+
+    @property
+    def pcell(self) -> PrintCell:
+        """The cell (P1, P2, the tool sweep, the renderer), its state body the structure's mesh as it is now."""
+        if self._state_mesh_pending:
+            self._state_mesh_pending = False
+            self._pcell.set_state_mesh(*self.structure.mesh())
+        return self._pcell
+
+    def after_reply(self) -> None:
+        """The cell's state body after a print, set while the reply travels (issue 34) instead of at the next use.
+        (Not the support's union, which manifold3d evaluates lazily inside the next printability's boolean:
+        evaluated on its own beforehand, the segment's volume came out different in the last digits.)"""
+        _ = self.pcell
 
     # ------------------------------------------------------------------ steps
     def _plan(self, q: np.ndarray, *, keep_path: bool = False) -> dict[str, Any]:
@@ -470,7 +493,7 @@ class PrintingScene(Scene):
         return None
 
     def close(self) -> None:
-        self.pcell.close()
+        self._pcell.close()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -495,7 +518,7 @@ class _Snapshot:
         scene.structure, scene.contacts = _copy_structure(self.structure), _copy_contacts(self.contacts)
         scene._before, scene._obs = copy.deepcopy(self.before), copy.deepcopy(self.obs)
         scene._last_q, scene.actions, scene.seed = np.array(self.last_q, copy=True), self.actions, self.seed
-        scene.pcell.set_state_mesh(*scene.structure.mesh())  # the collision world's state body, rebuilt
+        scene._state_mesh_pending = True  # the collision world's state body, rebuilt
         scene.pcell.cell.set_joints(scene._last_q)
 
 
