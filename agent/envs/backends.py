@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 import httpx
+import orjson
 from pydantic import ValidationError
 
 from agent.envs import scene_api
@@ -50,6 +51,8 @@ def _detail(resp: httpx.Response) -> tuple[str, dict[str, Any]]:
     return str(body), {}
 
 
+#: a call's body is orjson's bytes
+_JSON = {"Content-Type": "application/json"}
 #: the header that carries an instance's lease (the manager gives it to whoever created the instance)
 LEASE_HEADER = "X-Deepbuilder-Lease"
 _OPEN: weakref.WeakSet[HttpBackend] = weakref.WeakSet()
@@ -132,11 +135,14 @@ class HttpBackend:
             self.open()
         body = {"command": command, "args": args, "generation": self.generation, "timeout_s": self.timeout_s}
         try:
-            resp = self._client.post(f"/instances/{self.instance_id}/call", json=body)
+            # orjson both ways (the manager's own codec, numpy values too): the same values, a printed act's reply
+            # decoded in a sixth of the stdlib's time (issue 34)
+            resp = self._client.post(f"/instances/{self.instance_id}/call",
+                                     content=orjson.dumps(body, option=orjson.OPT_SERIALIZE_NUMPY), headers=_JSON)
         except httpx.HTTPError as exc:
             raise WorkerFault(f"expected an answer to {command!r}, got {exc!r}") from exc
         if resp.status_code == 200:
-            reply = resp.json()
+            reply = orjson.loads(resp.content)
             return reply["content"]
         detail, payload = _detail(resp)
         if resp.status_code == 409:
