@@ -21,6 +21,13 @@ row). A failed attempt is planned again from the same reset, up to ``restarts`` 
 candidates); the best attempt is the plan, and the env is left as its actions build it (acted again when an
 earlier attempt was the best).
 
+A shape brief (``beam`` > 0, the default 12) is planned first by a beam search over partial builds
+(:mod:`agent.shape_planner`: candidates over the target's slots that keep the scene's printing rules, scored by the
+exact check's IoU); when it fails the CEM plans too and the better plan is kept. The CEM alone scores 0/20 on every
+shape brief: a segment printed full height first leaves no room to print its neighbours (the nozzle and the print
+head must clear it), and the score, the IoU now, cannot see that one step ahead
+(bench/results/issue35_shapes.md).
+
 Simulated actions spent = every trial act plus every committed act of every attempt (and a replay's); the helpers'
 copies of the committed acts are counted apart (``mirrored``).
 
@@ -47,6 +54,7 @@ from typing import Any, Literal, TypeVar
 
 import numpy as np
 
+from agent import briefs as briefs_mod
 from agent.briefs import checks
 from agent.envs import printing_api
 from agent.envs.backends import LocalBackend
@@ -92,12 +100,16 @@ class CemPlanner:
 
     def __init__(self, env: Any, population: int = 8, iterations: int = 2, elite: int = 2, std: float = 0.15,
                  patience: int = 2, score: Score = "check", restarts: int = 2, seed: int = 0,
-                 helpers: Sequence[Any] = (), parallel: bool | None = None) -> None:
+                 helpers: Sequence[Any] = (), parallel: bool | None = None, beam: int = 12) -> None:
         """``helpers``: further envs of the same briefs and scene config whose scenes try a share of each round's
         candidates (the module doc); ``parallel``: whether the instances work in threads (default: when none of
-        them runs its scene in this process)."""
+        them runs its scene in this process); ``beam``: the width of the search over partial builds that plans a
+        shape brief (:class:`agent.shape_planner.ShapeBeam`; 0: the CEM, as for the other families)."""
         if score not in ("check", "goal"):
             raise ValueError(f"expected score check or goal, got {score!r}")
+        if beam < 0:
+            raise ValueError(f"expected beam 0 (off) or a width >= 1, got {beam}")
+        self.beam = beam
         self.env, self.population, self.iterations, self.elite = env.unwrapped, population, iterations, elite
         self.std, self.patience, self.score, self.restarts = std, patience, score, restarts
         self.rng = np.random.default_rng(seed)
@@ -218,7 +230,26 @@ class CemPlanner:
     def plan(self, seed: int, brief: Any = None) -> PlanResult:
         """Plan one episode from the env's reset of ``seed``; up to ``restarts`` times again from that reset while
         the plan fails. The env is left as the best plan's actions build it (a failed best is replayed); the helpers
-        as the last attempt's."""
+        as the last attempt's. A shape brief with ``beam`` is planned first by
+        :class:`agent.shape_planner.ShapeBeam` on the env alone; when that fails, by the CEM too, and the better of the
+        two is the plan (its simulated actions those of both)."""
+        if not (self.beam and self._kind(seed, brief) == "shape"):
+            return self._plan_cem(seed, brief)
+        from agent.shape_planner import ShapeBeam
+
+        shaped = ShapeBeam(self, self.beam).plan(seed, brief)
+        if shaped.success:
+            return shaped
+        cem = self._plan_cem(seed, brief)
+        if cem.success or cem.distance < shaped.distance:
+            cem.simulated += shaped.simulated
+            return cem
+        shaped.simulated += cem.simulated + self._replay(seed, brief, shaped)
+        shaped.attempts += cem.attempts
+        return shaped
+
+    def _plan_cem(self, seed: int, brief: Any) -> PlanResult:
+        """:meth:`plan` by the CEM: attempts from the reset while they fail, the best one left in the env."""
         best = last = self._attempt(seed, brief)
         simulated, attempts, mirrored, rounds = best.simulated, 1, best.mirrored, list(best.rounds)
         while not best.success and attempts <= self.restarts:
@@ -231,6 +262,15 @@ class CemPlanner:
             simulated += self._replay(seed, brief, best)
         best.simulated, best.attempts, best.mirrored, best.rounds = simulated, attempts, mirrored, rounds
         return best
+
+    def _kind(self, seed: int, brief: Any) -> str:
+        """The family of the goal the env draws at the reset of ``seed`` (``brief``: the one asked, else drawn)."""
+        if brief is not None:
+            return str((briefs_mod.load(brief) if isinstance(brief, str) else brief).kind)
+        if len(self.env.briefs) == 1:
+            return str(self.env.briefs[0].kind)
+        self.env.reset(seed=seed)
+        return str(self.env.goal.kind)
 
     def _replay(self, seed: int, brief: Any, result: PlanResult) -> int:
         """Act ``result``'s actions again from the reset of ``seed`` (its info refreshed); the acts spent."""

@@ -12,8 +12,8 @@ the manager, taking turns in this process): ``seconds`` has the planner's wall t
 
 Run: .venv/bin/python bench/brief_baselines.py [--briefs held_out:column,held_out:canopy] [--episodes 10]
      [--select 2] [--no-constant] [--policies planner] [--population 8 --iterations 2] [--score check]
-     [--restarts 2 --planner-seed 0] [--instances 2 --manager-url http://127.0.0.1:8000] [--run HER=runs/her/s0 ...]
-     [--out bench/results/brief_baselines.json]
+     [--restarts 2 --planner-seed 0] [--beam 12] [--instances 2 --manager-url http://127.0.0.1:8000]
+     [--run HER=runs/her/s0 ...] [--out bench/results/brief_baselines.json]
 """
 
 from __future__ import annotations
@@ -57,6 +57,8 @@ def main() -> None:
                     help="the planner's score: the exact check plus the goal vectors, or the goal vectors alone")
     ap.add_argument("--restarts", type=int, default=2, help="the planner's plans again from the reset on failure")
     ap.add_argument("--planner-seed", type=int, default=0, help="the planner's sampling seed")
+    ap.add_argument("--beam", type=int, default=12,
+                    help="the width of the planner's beam over partial builds for shape briefs (0: the CEM alone)")
     ap.add_argument("--instances", type=int, default=1, help="the planner's scenes (its env and N - 1 helpers)")
     ap.add_argument("--manager-url", default=None, help="play on this instance manager instead of in this process")
     ap.add_argument("--config", default='{"material": "ninjaflex"}')
@@ -104,7 +106,8 @@ def main() -> None:
             if "planner" in wanted:
                 helpers += [make(brief, k) for k in range(2, args.instances + 1)]
                 with CemPlanner(env, population=args.population, iterations=args.iterations, score=args.score,
-                                restarts=args.restarts, seed=args.planner_seed, helpers=helpers) as planner:
+                                restarts=args.restarts, seed=args.planner_seed, helpers=helpers,
+                                beam=args.beam) as planner:
                     t0 = time.perf_counter()
                     rows += [planner.plan(s).row(s) for s in seeds]
                     timings[f"planner_{brief.name}"] = time.perf_counter() - t0

@@ -177,3 +177,42 @@ def test_two_instances_over_http_in_parallel_make_the_plan_of_one_in_process(man
         local.close()
         for e in envs:
             e.close()
+
+
+def test_the_shape_beam_sinks_a_segment_that_a_neighbour_will_be_printed_beside() -> None:
+    from agent import briefs
+    from agent.briefs.models import draw
+    from agent.shape_planner import FULL_DEPTH, LOW_DEPTH, depth_for, neighbours, slots
+
+    seg = (0.09, 0.09, 0.09)
+    for name, layers, bases in (("shape-wall", [1, 1, 1], [0, 0, 0]), ("shape-stair", [1, 2, 3], [0, 0, 0]),
+                                ("shape-arch-heldout", [2, 2, 1, 1, 1], [0, 0, 2, 2, 2])):
+        goal = draw(briefs.load(name), np.random.default_rng(0), [])
+        cells = slots(goal, seg)
+        assert [c.layers for c in cells] == layers and [c.base for c in cells] == bases
+    wall = slots(draw(briefs.load("shape-wall"), np.random.default_rng(0), []), seg)
+    near = neighbours(wall, seg)
+    assert near == [[1], [0, 2], [1]]
+    assert depth_for(1, (0, 0, 0), wall, near) == LOW_DEPTH  # a side is printed beside it later: 1 cm under the head
+    assert depth_for(0, (0, 1, 0), wall, near) == FULL_DEPTH  # nothing is printed beside it later
+    stair = slots(draw(briefs.load("shape-stair"), np.random.default_rng(0), []), seg)
+    near = neighbours(stair, seg)
+    # the third step may not stand above the second's next layer while the second still lacks it (the head would
+    # meet it when that layer is printed); level with it, it is sunk
+    assert depth_for(2, (1, 1, 2), stair, near) is None
+    assert depth_for(1, (1, 1, 1), stair, near) == LOW_DEPTH
+    assert depth_for(2, (1, 2, 2), stair, near) == FULL_DEPTH  # the second is done
+
+
+def test_the_beam_builds_a_wall_that_the_cem_does_not() -> None:
+    env = _goal_env("shape-wall")
+    try:
+        cem = CemPlanner(env, restarts=0, beam=0).plan(100_017)
+        assert not cem.success and cem.distance > 0.1
+        beam = CemPlanner(env).plan(100_017)
+        assert beam.success and beam.distance == 0 and beam.segments == 3 and len(beam.actions) == 3
+        assert env.check_now(beam.info).success  # the env holds the plan's build
+        assert env.check_now(beam.info).details["iou"] >= 0.8
+        assert beam.simulated > 3 * len(beam.actions)  # the trials and the replay of the best build
+    finally:
+        env.close()
