@@ -49,7 +49,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
 from typing import Any, Literal, TypeVar
 
 import numpy as np
@@ -58,6 +57,7 @@ from agent import briefs as briefs_mod
 from agent.briefs import checks
 from agent.envs import printing_api
 from agent.envs.backends import LocalBackend
+from agent.plan_result import PlanResult
 
 T = TypeVar("T")
 #: how far (in units of the play volume's height) two instances' built height maps may differ after a commit: a union
@@ -67,29 +67,6 @@ DIVERGENCE_ATOL = 1e-6
 
 class InstancesDiverged(RuntimeError):
     """The planner's instances no longer hold the same scene (a snapshot of one would not stand for the others)."""
-
-
-@dataclass
-class PlanResult:
-    actions: list[list[float]] = field(default_factory=list)
-    success: bool = False
-    distance: float = 1.0
-    simulated: int = 0
-    segments: int = 0
-    attempts: int = 1
-    info: dict[str, Any] = field(default_factory=dict)
-    #: the committed acts repeated on the helpers to keep them in the env's state (N - 1 a commit; not in
-    #: ``simulated``, which is the plan's and the same for any number of instances)
-    mirrored: int = 0
-    #: every CEM round of every attempt: its candidates ``(population, 7)`` and their scores, in order
-    rounds: list[tuple[np.ndarray, list[float]]] = field(default_factory=list)
-
-    def row(self, seed: int) -> dict[str, Any]:
-        play = self.info.get("play", {})
-        return {"policy": "planner", "seed": seed, "brief": play.get("brief", ""), "kind": play.get("brief_kind", ""),
-                "success": self.success, "distance": self.distance, "actions": len(self.actions),
-                "segments": self.segments, "simulated": self.simulated, "attempts": self.attempts,
-                "mirrored": self.mirrored}
 
 
 Score = Literal["check", "goal"]

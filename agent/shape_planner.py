@@ -30,12 +30,19 @@ from __future__ import annotations
 import itertools
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from agent.envs import printing_api
+from agent.plan_result import PlanResult
 
-if TYPE_CHECKING:
-    from agent.planner import CemPlanner, PlanResult
+
+class PlannerHost(Protocol):
+    """What the beam needs of its :class:`agent.planner.CemPlanner`: the env it plans on, and a replay of a plan
+    from a seed's reset (the acts spent)."""
+
+    env: Any
+
+    def _replay(self, seed: int, brief: Any, result: PlanResult) -> int: ...
 
 #: the least room (m) between a segment and a neighbour that rises above its first layer (the nozzle's radius less
 #: half a bead, and a millimetre: 11 mm printed beside a neighbour, 10 mm did not)
@@ -126,7 +133,7 @@ def tries_at(cfg: Any, x: float, y: float, yaw: float, depth: float) -> list[lis
 class ShapeBeam:
     """See the module doc; ``planner`` the :class:`agent.planner.CemPlanner` whose env it plans on."""
 
-    def __init__(self, planner: CemPlanner, width: int = 12) -> None:
+    def __init__(self, planner: PlannerHost, width: int = 12) -> None:
         if width < 1:
             raise ValueError(f"expected a beam width >= 1, got {width}")
         self.planner, self.env, self.width = planner, planner.env, width
@@ -173,7 +180,6 @@ class ShapeBeam:
         return children
 
     def plan(self, seed: int, brief: Any = None) -> PlanResult:
-        from agent.planner import PlanResult
 
         env = self.env
         env.reset(seed=seed, options={"brief": brief} if brief is not None else None)
