@@ -13,7 +13,8 @@ with the structure action and ``observe: heights+tip``), on held-out seeds:
    ``Q(policy)``). A flat landscape gives the actor no gradient toward precision.
 
 Distances are in field units (the action's and the tip observation's: half the field's extent is 1). sbx SAC / TQC
-runs (a JAX critic with ``qf_state``); another learner's landscape is skipped with a note.
+and TQC runs (a JAX critic with ``qf_state``; TQC's quantiles averaged); another learner's (CrossQ's, whose
+critic needs its batch statistics) landscape is skipped (``-``).
 
     .venv/bin/python bench/case_a_aim.py RUN [RUN ...] [--episodes 10] [--first-seed 100000] [--grid 41]
 """
@@ -52,8 +53,13 @@ def _q(model: Any, obs: np.ndarray, acts: np.ndarray) -> np.ndarray | None:
     pol = getattr(model, "policy", None)
     if pol is None or not hasattr(pol, "qf_state"):
         return None
-    out = pol.qf.apply(pol.qf_state.params, np.repeat(obs[None], len(acts), 0), acts)
+    try:
+        out = pol.qf.apply(pol.qf_state.params, np.repeat(obs[None], len(acts), 0), acts)
+    except Exception:
+        return None
     q = np.asarray(out)
+    if q.ndim == 3:  # (critics, n, 1) or TQC's (critics, n, quantiles): the mean over the last axis
+        q = q.mean(axis=-1)
     return q.min(axis=0).reshape(-1) if q.ndim > 1 else q.reshape(-1)
 
 
