@@ -126,7 +126,8 @@ def cmd_train(args: argparse.Namespace) -> int:
 
 
 def goal_kwargs(args: argparse.Namespace, kwargs: dict[str, Any]) -> dict[str, Any]:
-    """``kwargs`` with ``--briefs``; a :class:`UsageError` for ``--her`` or ``--briefs`` without a goal env."""
+    """``kwargs`` with ``--briefs`` and ``--goal-reward``; a :class:`UsageError` for ``--her``, ``--briefs`` or
+    ``--goal-reward`` without a goal env."""
     if args.her and "Goal" not in str(args.env):
         raise UsageError(f"expected a goal env with --her (--env deepbuilder/PrintingGoal-v0, "
                          f"deepbuilder/BlockStackingGoal-v0 or their Local ids), got --env {args.env}")
@@ -141,6 +142,11 @@ def goal_kwargs(args: argparse.Namespace, kwargs: dict[str, Any]) -> dict[str, A
         except BriefError as exc:
             raise UsageError(f"--briefs: {exc}") from None
         kwargs["briefs"] = args.briefs
+    if args.goal_reward is not None:
+        if "Goal" not in str(args.env):
+            raise UsageError(f"expected a goal env with --goal-reward (--env deepbuilder/PrintingGoal-v0, "
+                             f"deepbuilder/BlockStackingGoal-v0 or their Local ids), got --env {args.env}")
+        kwargs["goal_reward"] = args.goal_reward
     return kwargs
 
 
@@ -210,6 +216,9 @@ def add_parser(sub: Any) -> None:
                    "deepbuilder/BlockStackingGoal-v0 or their Local ids)")
     t.add_argument("--briefs", default=None, help="a goal env's briefs: library names, families, splits or "
                    "split:family, comma-separated (e.g. train:column,train:canopy) (default: the env's, train:column)")
+    t.add_argument("--goal-reward", choices=("dense", "sparse"), default=None, help="a goal env's reward: dense "
+                   "(minus the distance to the goal) or sparse (0 when met, else -1: what HER is made for) (default: "
+                   "the env's: printing dense, block stacking sparse)")
     t.add_argument("--no-progress", action="store_true", help="no progress bar of plays")
     env_args(t)
     add_train_cluster_args(t)

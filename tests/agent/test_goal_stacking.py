@@ -205,5 +205,6 @@ def test_her_trains_on_it_and_resumes(tmp_path: Path) -> None:
     assert len((run / "plays.csv").read_text().splitlines()) == 5
     # the command line: --her is a goal env's, case A's too
     assert main(["train", "--env", LOCAL, "--her", "--plays", "2", "--run-dir", str(tmp_path / "cli"),
-                 "--learning-starts", "10", "--no-progress"]) == 0
+                 "--learning-starts", "10", "--no-progress", "--goal-reward", "dense"]) == 0
     assert len((tmp_path / "cli" / "plays.csv").read_text().splitlines()) == 3
+    assert json.loads((tmp_path / "cli" / "run.json").read_text())["env_kwargs"]["goal_reward"] == "dense"

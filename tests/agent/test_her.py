@@ -70,3 +70,12 @@ def test_her_needs_a_goal_env(capsys: pytest.CaptureFixture[str], tmp_path: Path
     err = capsys.readouterr().err.strip()
     assert err.startswith("deepbuilder train: expected a goal env with --her") and "\n" not in err
     assert not (tmp_path / "x").exists()
+
+
+def test_goal_reward_needs_a_goal_env(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--goal-reward", "sparse", "--local", "--plays", "1", "--run-dir", str(tmp_path / "x")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("deepbuilder train: expected a goal env with --goal-reward") and "\n" not in err
+    assert not (tmp_path / "x").exists()
