@@ -449,12 +449,7 @@ class ClusterSystem:
     def transform(self, body_id: int) -> np.ndarray:
         """(4, 4) best-fit rigid transform (least squares) of the body's particles from rest to now; identity
         for fixed bodies."""
-        t = np.eye(4)
-        body = self._body(body_id)
-        if not body.fixed:
-            r, c0, c = self._fit(body)
-            t[:3, :3], t[:3, 3] = r, c - r @ c0
-        return t
+        return self.motion(body_id)[2]
 
     def displacement(self, body_id: int) -> tuple[float, float]:
         """Distance (m) the body's centre moved since it was added, and the angle (rad) of its rotation."""

@@ -49,7 +49,7 @@ from __future__ import annotations
 import hashlib
 import logging
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -351,11 +351,13 @@ def weights_sha256(state_dict: Mapping[str, torch.Tensor]) -> str:
 
 def save_weights(model: Autoencoder, path: Path | str, *, grid_bounds: Sequence[Sequence[float]] | np.ndarray,
                  data_recipe: str, seed: int | None, metrics: Mapping[str, float] | None = None,
-                 grid_shape: Sequence[int] = GRID_SHAPE) -> CAEMetadata:
+                 grid_shape: Sequence[int] = GRID_SHAPE,
+                 latent_stats: tuple[np.ndarray, np.ndarray, str] | None = None) -> CAEMetadata:
     """Write ``model``'s state dict with its metadata (and the sha256 of the weights) to ``path``.
 
     ``grid_bounds : (2, 3)`` and ``grid_shape`` are the grid the model was trained on; ``data_recipe`` says how
-    the training SDFs were made (a model that was not trained must say so here), ``metrics`` its evaluation.
+    the training SDFs were made (a model that was not trained must say so here), ``metrics`` its evaluation;
+    ``latent_stats`` the latent's ``(mean, std, source)`` (see :func:`set_latent_stats`), if measured.
     """
     bounds = np.asarray(grid_bounds, dtype=np.float64)
     if bounds.shape != (2, 3) or not np.all(bounds[1] > bounds[0]):
@@ -367,6 +369,8 @@ def save_weights(model: Autoencoder, path: Path | str, *, grid_bounds: Sequence[
                        truncation=model.truncation,
                        metrics={str(k): float(v) for k, v in (metrics or {}).items()},
                        parameters=model.count_parameters(), torch_version=str(torch.__version__))
+    if latent_stats is not None:
+        meta = _with_stats(meta, *latent_stats, Path(path))
     torch.save({"format": FORMAT, "metadata": meta.to_dict(), "state_dict": sd}, Path(path))
     logger.info("saved CAE-%d weights to %s (sha256 %s)", model.latent, path, meta.weights_sha256[:12])
     return meta
@@ -379,19 +383,23 @@ def set_latent_stats(path: Path | str, mean: Sequence[float] | np.ndarray, std: 
     are. ``source`` says which states they were measured on. :class:`WeightsError` for a bad file or statistics."""
     p = Path(path)
     sd, meta = _read(p)
-    try:
-        d = {**meta.to_dict(), "latent_mean": [float(x) for x in np.asarray(mean).reshape(-1)],
-             "latent_std": [float(x) for x in np.asarray(std).reshape(-1)], "latent_stats_from": str(source)}
-        _stats(d["latent_mean"], meta.latent, "latent_mean")
-        _stats(d["latent_std"], meta.latent, "latent_std", positive=True)
-    except ValueError as exc:
-        raise WeightsError(f"{p}: {exc}") from None
-    new = CAEMetadata.from_dict(d, p)
+    new = _with_stats(meta, mean, std, source, p)
     target = p if out is None else Path(out)
     tmp = target.with_name(target.name + ".tmp")
     torch.save({"format": FORMAT, "metadata": new.to_dict(), "state_dict": sd}, tmp)
     tmp.replace(target)  # never a half-written weights file
     return new
+
+
+def _with_stats(meta: CAEMetadata, mean: Sequence[float] | np.ndarray, std: Sequence[float] | np.ndarray,
+                source: str, p: Path) -> CAEMetadata:
+    """``meta`` with the latent's statistics, checked; :class:`WeightsError` (naming ``p``) for bad ones."""
+    try:
+        return replace(meta, latent_mean=_stats(np.asarray(mean).reshape(-1), meta.latent, "latent_mean"),
+                                   latent_std=_stats(np.asarray(std).reshape(-1), meta.latent, "latent_std",
+                                                     positive=True), latent_stats_from=str(source))
+    except ValueError as exc:
+        raise WeightsError(f"{p}: {exc}") from None
 
 
 def read_metadata(path: Path | str) -> CAEMetadata:

@@ -509,9 +509,7 @@ class CAEEncoder(Encoder):
     def encode(self, sdf: np.ndarray) -> np.ndarray:
         """``sdf : (64, 64, 64)`` -> ``(latent,)`` float32: the bottleneck, standardised where :attr:`standardised`."""
         z = self._encode(self._check_sdf(sdf))
-        if self._mean is None or self._std is None:
-            return z
-        return ((z - self._mean) / self._std).astype(np.float32)
+        return z if self._mean is None or self._std is None else ((z - self._mean) / self._std).astype(np.float32)
 
     def decode(self, z: np.ndarray) -> np.ndarray:
         """``z : (latent,)`` (as :meth:`encode` gives it) -> ``(64, 64, 64)`` float32."""

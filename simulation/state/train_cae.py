@@ -47,7 +47,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from simulation.state.cae import ARCHS, GRID_SHAPE, Autoencoder, make_model, save_weights, set_latent_stats
+from simulation.state.cae import ARCHS, GRID_SHAPE, Autoencoder, make_model, save_weights
 from simulation.state.data import CAEDataset, Recipe, manifest_sha256
 
 logger = logging.getLogger(__name__)
@@ -415,7 +415,9 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> dict[str, Any]:
         metrics = validate()
         weights = run_dir / f"cae{cfg.latent}.pt"
         recipe = Recipe.from_dict(train_set.manifest["recipe"])
-        save_weights(model, weights, grid_bounds=train_set.grid_bounds,
+        z_mean, z_std = latent_stats(model, train_set, count=LATENT_STATS_STATES)
+        stats_from = f"{min(len(train_set), LATENT_STATS_STATES)} clean training states of {Path(cfg.data).name}"
+        save_weights(model, weights, grid_bounds=train_set.grid_bounds, latent_stats=(z_mean, z_std, stats_from),
                      data_recipe=f"{recipe.describe()}; data {Path(cfg.data).name} (manifest sha256 "
                                  f"{manifest_sha256(cfg.data)[:16]}, {len(train_set)} training states, seed "
                                  f"{train_set.manifest['splits']['train']['seed']}); trained {step} steps of "
@@ -425,9 +427,6 @@ def train(cfg: TrainConfig, *, resume: bool = False) -> dict[str, Any]:
                                  + (f", surface weight {cfg.surface_weight:g}" if cfg.surface_weight else "")
                                  + (", turns and mirrors" if cfg.augment else ""),
                      seed=cfg.seed, metrics={**metrics, "steps": float(step), "samples": float(samples)})
-        z_mean, z_std = latent_stats(model, train_set, count=LATENT_STATS_STATES)
-        set_latent_stats(weights, z_mean, z_std, source=f"{min(len(train_set), LATENT_STATS_STATES)} clean training "
-                                                    f"states of {Path(cfg.data).name}")
     writer.close()
     total = elapsed()
     out = {"step": step, "samples": samples, "loss": loss_v, "elapsed_s": total, "cpu_s": cpu(),
