@@ -92,6 +92,8 @@ class ReproduceConfig:
     sac_target_entropy_per_dim: float | None = None
     #: SAC's (sbx) pre-tanh mean penalty in the actor loss (TrainConfig.sac_mean_reg; 0: none)
     sac_mean_reg: float = 0.0
+    #: SAC's (sbx) critic given action - observation for these index pairs (TrainConfig.sac_critic_relative)
+    sac_critic_relative: list[list[int]] = field(default_factory=list)
     #: episodes on the validation seeds at every evaluation, for checkpoint selection (0: none)
     select_episodes: int = 0
     #: Adam's learning rate of every network (None: the case's, 3e-4)
@@ -291,6 +293,7 @@ def train_one(cfg: ReproduceConfig, algo: str, seed: int) -> str:
                      sac_ent_coef=cfg.sac_ent_coef, learning_rate=cfg.learning_rate,
                      sac_target_entropy_per_dim=cfg.sac_target_entropy_per_dim,
                      sac_mean_reg=cfg.sac_mean_reg if algo == "sac" else 0.0,
+                     sac_critic_relative=cfg.sac_critic_relative if algo == "sac" else [],
                      sac_gradient_steps_per_action=cfg.sac_gradient_steps_per_action)
     if start < cfg.plays:
         if start == 0 and (0 not in done or (cfg.select_episodes > 0 and 0 not in read_evals(rd / "select.csv"))):

@@ -112,6 +112,9 @@ class TrainConfig:
     #: Haarnoja et al.'s code: 1e-3), so that a mean driven past the action box's bound, where tanh's gradient
     #: vanishes, is pulled back (agent.mean_reg)
     sac_mean_reg: float = 0.0
+    #: SAC (sbx): the critic also given ``action[a] - obs[o]`` and its norm for these ``[o, a]`` index pairs
+    #: (agent.critic_features; ``[]``: the plain critic), e.g. the drop's x, y against the observed tip's
+    sac_critic_relative: list[list[int]] = field(default_factory=list)
     td3_action_noise: float = 0.1
     td3_policy_delay: int = 2
     td3_target_policy_noise: float = 0.2
@@ -195,6 +198,15 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
         "verbose": 0,
     }
     cls = learners.algo_class(cfg.backend, cfg.algo, cfg.sac_mean_reg)
+    if cfg.sac_critic_relative:
+        if not isinstance(venv.observation_space, gym_spaces.Box):
+            raise ValueError(f"expected a flat (Box) observation for the relative critic, got "
+                             f"{type(venv.observation_space).__name__} ({cfg.env_id})")
+        learners.check_critic_pairs(cfg.backend, cfg.algo, cfg.sac_critic_relative,
+                                    int(np.prod(venv.observation_space.shape)), int(np.prod(venv.action_space.shape)))
+        from agent.critic_features import policy_kwargs
+
+        common["policy_kwargs"].update(policy_kwargs(cfg.sac_critic_relative))
     policy = "MlpPolicy"
     if isinstance(venv.observation_space, gym_spaces.Dict):  # a goal env: observation and goals side by side
         policy = "MultiInputPolicy"

@@ -154,6 +154,28 @@ def add_mean_reg(p: argparse.ArgumentParser) -> None:
                    "policy stays) is pulled back; Haarnoja et al.'s original code used 1e-3 (default: 0, none)")
 
 
+def add_critic_relative(p: argparse.ArgumentParser) -> None:
+    """``--critic-relative`` (train and reproduce): SAC's (sbx) critic given the action relative to the state."""
+    p.add_argument("--critic-relative", default=None, metavar="tip|OBS:ACT,...",
+                   help="SAC with --backend sbx: give the critic action[ACT] - obs[OBS] and its norm besides the "
+                   "observation and the action, so that it resolves an aim of a few cm; 'tip' (case A with --observe "
+                   "heights+tip): the drop's x, y against the tallest stack's (default: none, the plain critic)")
+
+
+def critic_relative(args: argparse.Namespace, backend: str, algo: str) -> list[list[int]]:
+    """The ``[[obs, act], ...]`` pairs of ``--critic-relative`` (``[]`` without it), checked: ``UsageError``."""
+    from agent import learners
+
+    if not getattr(args, "critic_relative", None):
+        return []
+    try:
+        pairs = learners.critic_pairs(args.critic_relative, getattr(args, "observe", None))
+        learners.check_critic_pairs(backend, algo, pairs)
+    except ValueError as exc:
+        raise UsageError(f"deepbuilder {args.cmd}: {exc}") from None
+    return pairs
+
+
 def env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_option: bool = True) -> None:
     g = p.add_argument_group("environment")
     ids = "; ".join(f"case {c.name}: {c.manager_env} / {c.local_env}" for c in cases.CASES.values())

@@ -12,8 +12,10 @@ from agent.cli.common import (
     LOCAL_ENV,
     Formatter,
     UsageError,
+    add_critic_relative,
     add_mean_reg,
     add_target_entropy,
+    critic_relative,
     env_args,
     env_kwargs,
     reachable,
@@ -43,6 +45,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             learners.check_mean_reg(args.backend, "sac" if "sac" in args.algos else args.algos[0], mean_reg)
     except ValueError as exc:
         raise UsageError(f"deepbuilder reproduce: {exc}") from None
+    pairs = critic_relative(args, args.backend, "sac") if "sac" in args.algos else []
     cfg = ReproduceConfig(
         out=args.out or f"runs/reproduce-{args.case}", seeds=args.seeds, first_seed=args.first_seed,
         algos=list(args.algos), backend=args.backend, plays=args.plays,
@@ -56,6 +59,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         sac_ent_coef=args.ent_coef,
         sac_target_entropy_per_dim=args.target_entropy,
         sac_mean_reg=mean_reg,
+        sac_critic_relative=pairs,
         select_episodes=args.select_episodes,
         best_constant=args.best_constant,
         learning_rate=args.lr,
@@ -125,6 +129,7 @@ def add_parser(sub: Any) -> None:
                    "fixed number")
     add_target_entropy(r)
     add_mean_reg(r)
+    add_critic_relative(r)
     r.add_argument("--select-episodes", type=int, default=0,
                    help="checkpoint selection: at every evaluation also this many episodes on validation seeds; "
                    "best.json names the model best on them (kept in snapshots/), and the report adds its held-out "

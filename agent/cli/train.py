@@ -12,8 +12,10 @@ from agent.cli.cluster import add_train_cluster_args, cluster_config, join_clust
 from agent.cli.common import (
     Formatter,
     UsageError,
+    add_critic_relative,
     add_mean_reg,
     add_target_entropy,
+    critic_relative,
     env_args,
     env_kwargs,
     reachable,
@@ -54,6 +56,9 @@ def cmd_train(args: argparse.Namespace) -> int:
             if given is not None and given != getattr(cfg, name):
                 raise SystemExit(f"expected --{flag.replace('_', '-')} {getattr(cfg, name)} (or none) to resume "
                                  f"{run_dir}: a resumed run keeps run.json's settings, got {given}")
+        if args.critic_relative and critic_relative(args, cfg.backend, cfg.algo) != cfg.sac_critic_relative:
+            raise SystemExit(f"expected --critic-relative to give {cfg.sac_critic_relative} (or none) to resume "
+                             f"{run_dir}: a resumed run keeps run.json's settings, got {args.critic_relative}")
         if args.plays is not None:
             cfg.plays = args.plays
         cfg.progress_bar = not args.no_progress
@@ -71,6 +76,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             learners.check_mean_reg(backend, algo, args.mean_reg or 0.0)
         except ValueError as exc:
             raise UsageError(f"deepbuilder train: {exc}") from None
+        pairs = critic_relative(args, backend, algo)
         kwargs = goal_kwargs(args, env_kwargs(args) if args.cluster else reachable(env_kwargs(args)))
         cfg = TrainConfig(
             algo=cast(Algo, algo),
@@ -97,6 +103,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             sac_ent_coef=args.ent_coef,
             sac_target_entropy_per_dim=args.target_entropy,
             sac_mean_reg=args.mean_reg or 0.0,
+            sac_critic_relative=pairs,
             device=args.device,
             progress_bar=not args.no_progress,
         )
@@ -210,6 +217,7 @@ def add_parser(sub: Any) -> None:
                    "the paper's), auto_0.1 (learned from 0.1) or a fixed number")
     add_target_entropy(t)
     add_mean_reg(t)
+    add_critic_relative(t)
     t.add_argument("--device", default="cpu", help="torch device of the sb3 backend")
     t.add_argument("--her", action="store_true", help="Hindsight Experience Replay (SB3's HerReplayBuffer, future "
                    "goals, 4 per transition) on a goal env (--env deepbuilder/PrintingGoal-v0, "

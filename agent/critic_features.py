@@ -1,0 +1,65 @@
+"""SAC's critic (sbx) given the action relative to what the observation locates (``--critic-relative``).
+
+Why: case A's variant (stacks already standing, issue 30) needs a drop within a few centimetres of the tallest
+stack's tip, which the observation holds (``heights+tip``: its x, y normalised as the action's x, y). A plain MLP
+critic sees ``[obs, action]`` and must learn ``action_xy - tip_xy`` itself, out of 150 inputs of which 144 are
+heights. Fitted to the immediate rewards of a run's own replay buffer (13,200 transitions, the plan's 2,250
+gradient steps at lr 1e-4), it values the tip and an aim 0.3 of the half field off it alike (0.288 vs 0.276,
+``bench/critic_landscape.py``); given the differences and their norm as inputs, it gives 1.84 at the tip, 0.93
+at 0.08 off and 0.12 at 0.3, as the data says (mean reward 2.0 within 0.02, 1.2 at 0.08-0.12, 0.15 beyond 0.4).
+The actor's gradient toward precision comes only from that critic.
+
+The critic's input becomes ``[obs, d, |d|, action]`` with ``d_k = action[a_k] - obs[o_k]`` for the configured
+index pairs ``(o_k, a_k)``. Only the critic changes: the action stays absolute (a constant action gains nothing,
+so the best-constant baseline is the same), and the actor sees the observation as before.
+
+This module imports jax; :func:`agent.learners.algo_class` users ask for it only with pairs configured.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from functools import partial
+from typing import Any
+
+import flax.linen as nn
+import jax.numpy as jnp
+from sbx.common.policies import ContinuousCritic, VectorCritic
+
+Pairs = tuple[tuple[int, int], ...]
+
+
+def relative_features(obs: jnp.ndarray, action: jnp.ndarray, pairs: Pairs) -> jnp.ndarray:
+    """``(..., 2k + ... )``: ``obs`` ``(..., n_obs)`` with ``d`` ``(..., k)`` and ``|d|`` ``(..., 1)`` appended,
+    ``d_k = action[..., a_k] - obs[..., o_k]`` (the units of the action box: both normalised alike)."""
+    o = jnp.asarray([p[0] for p in pairs])
+    a = jnp.asarray([p[1] for p in pairs])
+    d = action[..., a] - obs[..., o]
+    norm = jnp.sqrt(jnp.sum(d * d, axis=-1, keepdims=True) + 1e-12)
+    return jnp.concatenate([obs.reshape(*obs.shape[:-1], -1), d, norm], axis=-1)
+
+
+class RelativeVectorCritic(VectorCritic):
+    """sbx's twin critic on ``[obs, d, |d|, action]`` (:func:`relative_features`); ``pairs`` ``((o, a), ...)``."""
+
+    pairs: Pairs = ()
+
+    @nn.compact
+    def __call__(self, obs: jnp.ndarray, action: jnp.ndarray) -> jnp.ndarray:
+        x = relative_features(obs, action, self.pairs) if self.pairs else obs
+        vmap_critic = nn.vmap(
+            ContinuousCritic,
+            variable_axes={"params": 0},  # two critics, their own parameters
+            split_rngs={"params": True, "dropout": True},
+            in_axes=None,
+            out_axes=0,
+            axis_size=self.n_critics,
+        )
+        return vmap_critic(use_layer_norm=self.use_layer_norm, dropout_rate=self.dropout_rate,
+                           net_arch=self.net_arch, activation_fn=self.activation_fn,
+                           output_dim=self.output_dim)(x, action)
+
+
+def policy_kwargs(pairs: Sequence[Sequence[int]]) -> dict[str, Any]:
+    """What sbx's ``SACPolicy`` takes for the critic above (a ``partial``: saved and loaded with the model)."""
+    return {"vector_critic_class": partial(RelativeVectorCritic, pairs=tuple((int(o), int(a)) for o, a in pairs))}
