@@ -4,8 +4,8 @@ Why: case A's variant (stacks already standing, issue 30) needs a drop within a 
 stack's tip, which the observation holds (``heights+tip``: its x, y normalised as the action's x, y). A plain MLP
 critic sees ``[obs, action]`` and must learn ``action_xy - tip_xy`` itself, out of 150 inputs of which 144 are
 heights. Fitted to the immediate rewards of a run's own replay buffer (13,200 transitions, the plan's 2,250
-gradient steps at lr 1e-4), it values the tip and an aim 0.3 of the half field off it alike (0.288 vs 0.276,
-``bench/critic_landscape.py``); given the differences and their norm as inputs, it gives 1.84 at the tip, 0.93
+gradient steps at lr 1e-4), it values the tip and an aim 0.3 of the half field off it alike (0.298 vs 0.281,
+``bench/critic_landscape.py``); given the differences and their norm as inputs, it gives 1.77 at the tip, 0.95
 at 0.08 off and 0.12 at 0.3, as the data says (mean reward 2.0 within 0.02, 1.2 at 0.08-0.12, 0.15 beyond 0.4).
 The actor's gradient toward precision comes only from that critic.
 
