@@ -10,8 +10,9 @@ at 0.08 off and 0.12 at 0.3, as the data says (mean reward 2.0 within 0.02, 1.2 
 The actor's gradient toward precision comes only from that critic.
 
 The critic's input becomes ``[obs, d, |d|, action]`` with ``d_k = action[a_k] - obs[o_k]`` for the configured
-index pairs ``(o_k, a_k)``. Only the critic changes: the action stays absolute (a constant action gains nothing,
-so the best-constant baseline is the same), and the actor sees the observation as before.
+index pairs ``(o_k, a_k)`` (:mod:`agent.relative` names them per case) and one norm per object. Only the critic
+changes: the action stays absolute (a constant action gains nothing, so the best-constant baseline is the same),
+and the actor sees the observation as before.
 
 This module imports jax; :func:`agent.learners.algo_class` users ask for it only with pairs configured.
 """
@@ -30,13 +31,17 @@ Pairs = tuple[tuple[int, int], ...]
 
 
 def relative_features(obs: jnp.ndarray, action: jnp.ndarray, pairs: Pairs) -> jnp.ndarray:
-    """``(..., 2k + ... )``: ``obs`` ``(..., n_obs)`` with ``d`` ``(..., k)`` and ``|d|`` ``(..., 1)`` appended,
-    ``d_k = action[..., a_k] - obs[..., o_k]`` (the units of the action box: both normalised alike)."""
+    """``(..., n_obs + k + g)``: ``obs`` ``(..., n_obs)`` with ``d`` ``(..., k)`` and one norm per group ``(..., g)``
+    appended, ``d_k = action[..., a_k] - obs[..., o_k]`` (in the action box's units: both normalised alike); a
+    group is a run of pairs with distinct action indices (:func:`agent.relative.groups`: x, y of one object)."""
+    from agent.relative import groups
+
     o = jnp.asarray([p[0] for p in pairs])
     a = jnp.asarray([p[1] for p in pairs])
     d = action[..., a] - obs[..., o]
-    norm = jnp.sqrt(jnp.sum(d * d, axis=-1, keepdims=True) + 1e-12)
-    return jnp.concatenate([obs.reshape(*obs.shape[:-1], -1), d, norm], axis=-1)
+    norms = [jnp.sqrt(jnp.sum(d[..., jnp.asarray(g)] ** 2, axis=-1, keepdims=True) + 1e-12)
+             for g in groups([list(p) for p in pairs])]
+    return jnp.concatenate([obs, d, *norms], axis=-1)
 
 
 class RelativeVectorCritic(VectorCritic):

@@ -46,30 +46,6 @@ def check_mean_reg(backend: str, algo: str, coef: float) -> None:
                          f"built on sbx's SAC), got backend {backend!r} and algo {algo!r}")
 
 
-#: ``--critic-relative`` by name: ``tip`` is case A's ``heights+tip`` observation, whose values 144, 145 (after the
-#: 12 x 12 heights) are the tallest stack's x, y normalised as the pose action's x, y (its values 0, 1)
-CRITIC_RELATIVE_NAMES: dict[str, tuple[str, list[list[int]]]] = {"tip": ("heights+tip", [[144, 0], [145, 1]])}
-
-
-def critic_pairs(spec: str, observe: str | None = None) -> list[list[int]]:
-    """``[[obs_index, action_index], ...]`` from ``--critic-relative``: a name of :data:`CRITIC_RELATIVE_NAMES`
-    (which needs its observation) or ``OBS:ACT[,OBS:ACT...]``; ``ValueError`` naming what was expected."""
-    if spec in CRITIC_RELATIVE_NAMES:
-        needs, pairs = CRITIC_RELATIVE_NAMES[spec]
-        if observe != needs:
-            raise ValueError(f"expected --observe {needs} with --critic-relative {spec} (its values locate the "
-                             f"tip), got --observe {observe or 'the default'}")
-        return [list(p) for p in pairs]
-    pairs = []
-    for item in spec.split(","):
-        o, sep, a = item.partition(":")
-        if not (sep and o.strip().isdigit() and a.strip().isdigit()):
-            raise ValueError(f"expected --critic-relative to be one of {', '.join(CRITIC_RELATIVE_NAMES)} or "
-                             f"OBS:ACT pairs of indices (e.g. 144:0,145:1), got {spec!r}")
-        pairs.append([int(o), int(a)])
-    return pairs
-
-
 def check_critic_pairs(backend: str, algo: str, pairs: list[list[int]], obs_dim: int | None = None,
                        act_dim: int | None = None) -> None:
     """Raise ``ValueError`` unless ``pairs`` is empty, or sbx's SAC with indices inside the spaces given."""

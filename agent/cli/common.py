@@ -162,14 +162,16 @@ def add_critic_relative(p: argparse.ArgumentParser) -> None:
                    "heights+tip): the drop's x, y against the tallest stack's (default: none, the plain critic)")
 
 
-def critic_relative(args: argparse.Namespace, backend: str, algo: str) -> list[list[int]]:
+def critic_relative(args: argparse.Namespace, backend: str, algo: str, env_id: str,
+                    kwargs: dict[str, Any]) -> list[list[int]]:
     """The ``[[obs, act], ...]`` pairs of ``--critic-relative`` (``[]`` without it), checked: ``UsageError``."""
     from agent import learners
+    from agent.relative import critic_pairs
 
     if not getattr(args, "critic_relative", None):
         return []
     try:
-        pairs = learners.critic_pairs(args.critic_relative, getattr(args, "observe", None))
+        pairs = critic_pairs(args.critic_relative, env_id, kwargs)
         learners.check_critic_pairs(backend, algo, pairs)
     except ValueError as exc:
         raise UsageError(f"deepbuilder {args.cmd}: {exc}") from None

@@ -45,7 +45,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
             learners.check_mean_reg(args.backend, "sac" if "sac" in args.algos else args.algos[0], mean_reg)
     except ValueError as exc:
         raise UsageError(f"deepbuilder reproduce: {exc}") from None
-    pairs = critic_relative(args, args.backend, "sac") if "sac" in args.algos else []
+    pairs = critic_relative(args, args.backend, "sac", args.env, env_kwargs(args)) if "sac" in args.algos else []
     cfg = ReproduceConfig(
         out=args.out or f"runs/reproduce-{args.case}", seeds=args.seeds, first_seed=args.first_seed,
         algos=list(args.algos), backend=args.backend, plays=args.plays,

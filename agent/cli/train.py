@@ -56,7 +56,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             if given is not None and given != getattr(cfg, name):
                 raise SystemExit(f"expected --{flag.replace('_', '-')} {getattr(cfg, name)} (or none) to resume "
                                  f"{run_dir}: a resumed run keeps run.json's settings, got {given}")
-        if args.critic_relative and critic_relative(args, cfg.backend, cfg.algo) != cfg.sac_critic_relative:
+        if args.critic_relative and critic_relative(args, cfg.backend, cfg.algo, cfg.env_id,
+                                                    cfg.env_kwargs) != cfg.sac_critic_relative:
             raise SystemExit(f"expected --critic-relative to give {cfg.sac_critic_relative} (or none) to resume "
                              f"{run_dir}: a resumed run keeps run.json's settings, got {args.critic_relative}")
         if args.plays is not None:
@@ -76,7 +77,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             learners.check_mean_reg(backend, algo, args.mean_reg or 0.0)
         except ValueError as exc:
             raise UsageError(f"deepbuilder train: {exc}") from None
-        pairs = critic_relative(args, backend, algo)
+        pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))
         kwargs = goal_kwargs(args, env_kwargs(args) if args.cluster else reachable(env_kwargs(args)))
         cfg = TrainConfig(
             algo=cast(Algo, algo),

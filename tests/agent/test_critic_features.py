@@ -16,7 +16,8 @@ from gymnasium import spaces
 
 from agent import learners
 from agent.cli import main
-from agent.envs import block_stacking, scene_api
+from agent.envs import block_stacking, printing, scene_api
+from agent.relative import critic_pairs, groups
 
 
 class AimEnv(gym.Env):
@@ -71,15 +72,28 @@ def test_the_relative_critic_learns_to_aim_where_the_plain_one_does_not(tmp_path
     assert np.allclose(again.predict(obs, deterministic=True)[0], relative.predict(obs, deterministic=True)[0])
 
 
-def test_the_tip_pairs_are_the_observations_tip_and_the_actions_x_y() -> None:
+def test_the_named_pairs_point_at_the_observations_objects() -> None:
     n = scene_api.GRID[0] * scene_api.GRID[1]
-    assert learners.critic_pairs("tip", "heights+tip") == [[n, 0], [n + 1, 1]]
-    assert block_stacking.TIP_VALUES >= 2  # x, y first after the heights (BlockStackingEnv._observe)
-    assert learners.critic_pairs("3:0, 4:1") == [[3, 0], [4, 1]]
+    case_a = "deepbuilder/BlockStackingLocal-v0"
+    assert critic_pairs("tip", case_a, {"observe": "heights+tip"}) == [[n, 0], [n + 1, 1]]
+    obs = block_stacking.BlockStackingEnv.__new__(block_stacking.BlockStackingEnv)  # its observation, no scene
+    obs.observe, obs.height_scale_m, obs.obs_noise_std, obs.max_drops = "heights+tip", 1.0, 0.0, 6
+    obs._field_center, obs._field_half = np.array([0.6, 0.1]), np.array([0.25, 0.25])
+    values = obs._observe(np.zeros(scene_api.GRID), (0.7, 0.05, 0.3), 2)
+    assert values[n] == pytest.approx(0.4) and values[n + 1] == pytest.approx(-0.2)  # (0.7 - 0.6) / 0.25 ...
+    case_b, cfg = "deepbuilder/PrintingLocal-v0", {"action_mode": "pose", "encoder": "heights16"}
+    slots = printing.PrintingConfig(action_mode="pose", encoder="heights16").initial_blocks[1]
+    pairs = critic_pairs("objects", case_b, {"observe": "encoded+objects+last", "config": cfg})
+    tops = [256 + k * printing.BLOCK_VALUES + 3 for k in range(slots)] + [256 + slots * printing.BLOCK_VALUES]
+    assert pairs == [p for t in tops for p in ([t, 0], [t + 1, 1])]
+    assert groups(pairs) == [[2 * k, 2 * k + 1] for k in range(slots + 1)]  # one norm per object
+    assert critic_pairs("3:0, 4:1", case_a, {}) == [[3, 0], [4, 1]]
     with pytest.raises(ValueError, match="--observe heights\\+tip"):
-        learners.critic_pairs("tip", "heights")
+        critic_pairs("tip", case_a, {"observe": "heights"})
+    with pytest.raises(ValueError, match="encoded\\+objects"):
+        critic_pairs("objects", case_b, {"observe": "encoded", "config": cfg})
     with pytest.raises(ValueError, match="OBS:ACT"):
-        learners.critic_pairs("3-0")
+        critic_pairs("3-0", case_a, {})
     with pytest.raises(ValueError, match="backend sbx and algo sac"):
         learners.check_critic_pairs("sb3", "sac", [[0, 0]])
     with pytest.raises(ValueError, match="indices in \\[0, 148\\)"):
@@ -88,7 +102,7 @@ def test_the_tip_pairs_are_the_observations_tip_and_the_actions_x_y() -> None:
 
 
 @pytest.mark.parametrize("argv, expected", [
-    (["--critic-relative", "tip", "--backend", "sbx"], "expected --observe heights+tip"),
+    (["--critic-relative", "tip", "--backend", "sbx"], "expected case a with --observe heights+tip"),
     (["--critic-relative", "tip", "--observe", "heights+tip"], "expected backend sbx and algo sac"),
     (["--critic-relative", "x", "--backend", "sbx"], "OBS:ACT pairs"),
 ])
@@ -100,3 +114,23 @@ def test_the_cli_refuses_a_bad_relative_critic_in_one_line(argv: list[str], expe
     err = capsys.readouterr().err.strip()
     assert expected in err and len(err.splitlines()) == 1 and "Traceback" not in err, err
     assert not (tmp_path / "r").exists()
+
+
+def test_the_objects_pairs_read_the_blocks_of_a_real_printing_scene() -> None:
+    """In-process printing scene, 1-3 drawn blocks: the observation values the pairs name are the blocks' x, y in
+    field units (the top of what stands on each: the block itself at the reset)."""
+    cfg = {"action_mode": "pose", "encoder": "heights16", "seed_on_table": False}
+    kwargs: dict[str, Any] = {"observe": "encoded+objects+last", "config": cfg}
+    env = gym.make("deepbuilder/PrintingLocal-v0", **kwargs)
+    try:
+        obs, _ = env.reset(seed=3)
+        scene: Any = env.unwrapped
+        pairs = critic_pairs("objects", "deepbuilder/PrintingLocal-v0", kwargs)
+        (fx, fy), (sx, sy) = scene.scene_cfg.field_center, scene.scene_cfg.field_size
+        assert scene._blocks
+        for k, block in enumerate(scene._blocks):
+            x, y = block["position"][:2]
+            assert obs[pairs[2 * k][0]] == pytest.approx((x - fx) / (sx / 2), abs=0.05)
+            assert obs[pairs[2 * k + 1][0]] == pytest.approx((y - fy) / (sy / 2), abs=0.05)
+    finally:
+        env.close()
