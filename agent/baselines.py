@@ -7,8 +7,9 @@ beside, on the same held-out seeds:
 * :class:`ConstantPolicy` -- one action every step; :func:`best_constant` searches it (the cross-entropy method
   over constant actions, on training seeds, so that the figure is not chosen on the seeds it is reported on);
 * a scripted oracle that reads the true state: :class:`PrintOracle` (case B: a column on each initial block in
-  turn, highest block first, each segment sunk 1 cm into the top of the last) and :class:`StackOracle` (case A:
-  every drop at the tallest stack's top, the least clearance).
+  turn, lowest column first, each segment sunk 1 cm into the top of the last, leaning and stepping toward the
+  robot where a straight print fails) and :class:`StackOracle` (case A: every drop at the tallest stack's top, the
+  least clearance).
 
 A policy here is anything with ``reset(obs, info)``, ``act(obs)`` and ``after(info)``; :class:`ModelPolicy` wraps
 a trained model (``predict``). :func:`play` runs one episode and returns the env's ``info["play"]``;
@@ -34,6 +35,17 @@ logger = logging.getLogger(__name__)
 ORACLE_DEPTH = 0.01
 #: the yaws (action units: the print head turned about the nozzle) the oracle tries in turn at a failing column
 ORACLE_YAWS = (0.0, 1.0, -1.0, 0.5, -0.5)
+#: how :class:`PrintOracle` prints a column's next segment, tried in turn where it fails (a column keeps the one
+#: that printed last): the print's step from the top of the structure toward the robot's base (m), the nozzle's lean
+#: toward the base (action units of the lean, 1 = ``max_tilt_deg``) and the yaw (action units). Straight down over
+#: the top alone reached 7 segments at the sweep's far row (the IK has no solution over x -0.94 m above 0.65 m) and
+#: 7-8 near the robot (the forearm hits the print head); a lean of 0.3 or a 2 cm step prints on, to 10-12
+#: segments at every sweep position (bench/results/case_b_sense/sweep_feasibility.md)
+ORACLE_VARIANTS: tuple[tuple[float, float, float], ...] = (
+    (0.0, 0.0, 0.0), (0.0, 0.3, 0.0), (0.02, 0.0, 0.0), (0.02, 0.3, 0.0), (0.0, 0.6, 0.0), (0.04, 0.3, 0.0),
+    (0.0, 0.0, 1.0), (0.0, 0.0, -1.0), (0.0, 0.0, 0.5), (0.0, 0.0, -0.5))
+#: the oracle before its lean and step (issue 30's first sweep): the yaws alone, straight down over the block
+ORACLE_YAWS_ONLY: tuple[tuple[float, float, float], ...] = tuple((0.0, 0.0, y) for y in ORACLE_YAWS)
 
 
 class Policy(Protocol):
@@ -95,23 +107,33 @@ class PrintOracle:
     """Case B's scripted oracle with the structure-relative pose action (``pose_height: "structure"``): it reads
     the initial blocks' true positions at the reset and grows a column on every block, the lowest column first (so
     that no column towers over a neighbour the print head must pass), each segment sunk :data:`ORACLE_DEPTH` into
-    what lies under the nozzle. When a column's next print fails (a collision, an unreachable pose, nothing
-    printable) it turns the print head about the nozzle (:data:`ORACLE_YAWS`, in units of the action's yaw) and
-    tries again; a column that fails at every yaw is done. With no column left it repeats its last action (it
-    prints nothing more and costs a collision at most)."""
+    what lies under the nozzle, over the block's centre (moved by the steps its column took). When a column's next
+    print fails (a collision, an unreachable pose, nothing printable) it tries the next of ``variants``
+    (:data:`ORACLE_VARIANTS`: a step toward the robot's base, a lean toward it, a yaw) and keeps the one that
+    printed; a column that fails at every variant is done. The aim does not follow the top of the structure: a
+    leaning print lands a few cm outward of it, and aiming at that top walked a column off the field, 5 cm a print.
+    With no column left it repeats its last action (it prints nothing more and costs a collision at most).
+    ``variants=ORACLE_YAWS_ONLY`` is the oracle before the lean and the step (the yaws alone; the same plays)."""
 
     name = "oracle"
 
-    def __init__(self, cfg: Any) -> None:
+    def __init__(self, cfg: Any, variants: Sequence[tuple[float, float, float]] = ORACLE_VARIANTS) -> None:
         from simulation.sim.printing_cell import action_into
 
         if cfg.pose_height != "structure":
             raise ValueError(f"expected the structure-relative pose action for the oracle (action_mode pose, "
                              f"pose_height structure), got {cfg.action_mode} with {cfg.pose_height}")
-        self.cfg, self._into = cfg, action_into
-        #: per live column: x, y (m), its top's height (m), the index of the yaw it prints with
+        if not variants:
+            raise ValueError("expected at least one way to print a column (variants), got none")
+        self.cfg, self._into, self.variants = cfg, action_into, tuple(variants)
+        #: per live column: x, y (m, where it prints), its top's height (m), the index of the variant it prints
+        #: with, the index of its block
         self.columns: list[list[float]] = []
+        #: per block, the x, y (m) of the top of the structure on it, as the scene last measured it
+        self.tops: list[tuple[float, float]] = []
         self.current: list[float] | None = None
+        #: the step (m, x and y) of the current print from its column's point
+        self.step = (0.0, 0.0)
         self.last = np.zeros(7, dtype=np.float32)
         self.blocks = 0  # the blocks of the start (a column each, its index the fifth value)
 
@@ -119,52 +141,68 @@ class PrintOracle:
         self.columns = [[float(b["position"][0]), float(b["position"][1]), float(b["position"][2] + b["size"][2] / 2),
                          0, k] for k, b in enumerate(info.get("blocks", []))]
         self.blocks = len(self.columns)
+        self.tops = [(c[0], c[1]) for c in self.columns]
         self.current = None
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         while self.columns:
             col = min(self.columns, key=lambda c: c[2])
+            shift, lean, yaw = self.variants[int(col[3])]
+            r = float(np.hypot(col[0], col[1]))
+            ux, uy = (-col[0] / r, -col[1] / r) if r > 0 else (0.0, 0.0)  # toward the base (the world's origin)
             try:
-                a = self._into(self.cfg, col[0], col[1], ORACLE_DEPTH)
-            except ValueError:  # outside the action's range
-                self.columns.remove(col)
+                a = self._into(self.cfg, col[0] + shift * ux, col[1] + shift * uy, ORACLE_DEPTH)
+            except ValueError:  # outside the action's range: the next variant
+                self._next_variant(col)
                 continue
-            a[5] = ORACLE_YAWS[int(col[3])]
-            self.current, self.last = col, np.asarray(a, dtype=np.float32)
+            a[3], a[4], a[5] = lean * ux, lean * uy, yaw
+            self.current, self.step, self.last = col, (shift * ux, shift * uy), np.asarray(a, dtype=np.float32)
             return self.last.copy()
         self.current = None
         return self.last.copy()
 
+    def _next_variant(self, col: list[float]) -> None:
+        col[3] += 1
+        if col[3] >= len(self.variants):
+            self.columns.remove(col)
+
     def after(self, info: dict[str, Any]) -> None:
+        tops = info.get("block_tops") or ()
+        if len(tops) == self.blocks:
+            self.tops = [(float(t[0]), float(t[1])) for t in tops]
         col = self.current
         if col is None:
             return
         if info.get("printable") and not info.get("toolpath_failed"):
+            col[0], col[1] = col[0] + self.step[0], col[1] + self.step[1]
             col[2] = float(info.get("height_after", col[2]))
-            tops = info.get("block_tops") or ()
             near = [t for t in tops if np.hypot(t[0] - col[0], t[1] - col[1]) < 0.05]
             if near:  # the top of the structure on this block, as the scene measured it
                 col[2] = float(near[0][2])
             return
-        col[3] += 1
-        if col[3] >= len(ORACLE_YAWS):
-            self.columns.remove(col)
+        self._next_variant(col)
 
 
 class BlockAimOracle(PrintOracle):
     """:class:`PrintOracle` in the block-aimed action (the env's ``aim="block"``): the same columns, lowest first,
-    each print the choice of its column's block (the middle of its share of the first value) with no offset from
-    the top of the structure on it, then the oracle's depth, lean, yaw and rotation."""
+    each print the choice of its column's block (the middle of its share of the first value) offset from the top of
+    the structure on it (as the scene last measured it: where the env's offset starts) to where the field oracle
+    prints, then the oracle's depth, lean, yaw and rotation."""
 
-    def __init__(self, cfg: Any) -> None:
-        super().__init__(cfg)
+    def __init__(self, cfg: Any, variants: Sequence[tuple[float, float, float]] = ORACLE_VARIANTS) -> None:
+        super().__init__(cfg, variants)
         self.last_aimed = np.zeros(8, dtype=np.float32)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        from agent.envs.printing import AIM_REACH
+
         a = super().act(obs)
         if self.current is not None and self.blocks:
-            choice = (2.0 * int(self.current[4]) + 1.0) / self.blocks - 1.0
-            self.last_aimed = np.asarray([choice, 0.0, 0.0, *a[2:]], dtype=np.float32)
+            k = int(self.current[4])
+            choice = (2.0 * k + 1.0) / self.blocks - 1.0
+            aim = (self.current[0] + self.step[0], self.current[1] + self.step[1])
+            dx, dy = (float(np.clip((v - t) / AIM_REACH, -1.0, 1.0)) for v, t in zip(aim, self.tops[k], strict=True))
+            self.last_aimed = np.asarray([choice, dx, dy, *a[2:]], dtype=np.float32)
         return self.last_aimed.copy()
 
 

@@ -11,6 +11,7 @@ import pytest
 
 import agent.envs  # noqa: F401  (registers the ids)
 from agent.baselines import (
+    ORACLE_YAWS_ONLY,
     AsModel,
     ConstantPolicy,
     PrintOracle,
@@ -19,6 +20,7 @@ from agent.baselines import (
     best_constant,
     block_sweep,
     oracle_for,
+    play,
     rows_of,
     sweep_positions,
 )
@@ -69,6 +71,20 @@ def test_the_sweep_tells_a_fixed_aim_from_a_state_reading_policy() -> None:
     rows = block_sweep(make, [PrintOracle(cfg), ConstantPolicy(np.zeros(7))], positions, CASE_B, seed=0)
     built = {name: sum(r["segments_on_blocks"] >= 3 for r in rs) for name, rs in rows.items()}
     assert built == {"oracle": 4, "constant": 0}
+
+
+@pytest.mark.parametrize("x", [-0.936, -0.657])
+def test_the_oracle_leans_where_a_straight_column_stops(x: float) -> None:
+    """At the sweep's far row the straight column ends unreachable after 7 segments, near the robot the forearm hits
+    the print head after 7: leaning or stepping toward the base, the oracle prints on."""
+    env = gym.make(B, config={**NO_SEED, "block_positions": [(x, 0.0, 0.0)]}, obs_noise_std=0.0, max_actions=12)
+    try:
+        cfg = env.unwrapped.scene_cfg  # type: ignore[attr-defined]
+        straight = play(env, PrintOracle(cfg, ORACLE_YAWS_ONLY), 0)["final_segments_on_structure"]
+        leaning = play(env, PrintOracle(cfg), 0)["final_segments_on_structure"]
+    finally:
+        env.close()
+    assert straight < 8 <= leaning, (straight, leaning)
 
 
 def test_the_search_keeps_the_best_constant_it_saw(env_b: Any) -> None:
