@@ -93,9 +93,12 @@ def test_ctrl_c_keeps_the_run_and_a_resume_trains_no_play_twice(tmp_path: Path) 
     while not (run / "plays.csv").exists() or len(_plays(run)) < 3:
         assert proc.poll() is None and time.monotonic() < deadline, proc.communicate()
         time.sleep(0.2)
+    before = len(_plays(run))
+    # a signal to a child that already ended is sent to nobody: say so rather than blame the handler
+    assert proc.poll() is None, f"the run ended before the signal (at {before} plays): {proc.communicate()}"
     proc.send_signal(signal.SIGINT)
     out, errs = proc.communicate(timeout=120)
-    assert proc.returncode == 130, errs
+    assert proc.returncode == 130, (f"SIGINT sent at {before} plays, the run went on to {len(_plays(run))}", errs)
     assert "Traceback" not in errs
     assert "interrupted at play" in out and f"--resume --run-dir {run}" in out
     n = int(out.split("interrupted at play ")[1].split()[0])
