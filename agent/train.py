@@ -275,6 +275,9 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
     ``callbacks`` are extra SB3 callbacks run after the play logger (e.g. an evaluation schedule)."""
     learners.check(cfg.backend, cfg.algo)  # before any session is opened
     torch.set_num_threads(cfg.torch_threads)
+    # a Ctrl-C that lands inside one of SB3's ``torch.no_grad()`` blocks can leave grad mode off in this process
+    # (seen once in ~500 in-process interrupts): a later train() in the same process (a notebook) would then fail
+    torch.set_grad_enabled(True)
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     ckpt = run_dir / "checkpoint"

@@ -361,3 +361,21 @@ def test_sbx_td3_run_buffer_eval(tmp_path: Path, small_buffer: tuple[Path, Trans
     assert main(["--log-level", "WARNING", "eval", str(run), "--episodes", "1"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert summary["episodes"] == 1 and summary["policy"] == "TD3"
+
+
+def test_train_turns_grad_mode_back_on(tmp_path: Path, small_buffer: tuple[Path, Transitions]) -> None:
+    """A Ctrl-C inside one of SB3's ``torch.no_grad()`` blocks can leave grad mode off in the process; the next
+    ``train()`` there (a notebook's) must still learn: SB3's SAC, updates from the first actions."""
+    import torch
+
+    from agent.train import train
+
+    cfg = TrainConfig(algo="sac", run_dir=str(tmp_path / "run"), env_kwargs=dict(SBX_ENV), drops_per_play=5, plays=2,
+                      buffer=str(small_buffer[0]), batch_size=8, checkpoint_every=5, progress_bar=False,
+                      sac_actions_per_update=5)
+    torch.set_grad_enabled(False)
+    try:
+        assert train(cfg)["plays"] == 2
+        assert torch.is_grad_enabled()
+    finally:
+        torch.set_grad_enabled(True)
