@@ -28,7 +28,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import agent.envs  # noqa: F401  (registers the ids)
-from agent.reproduce import EVAL_SEED, interval
+from agent.reproduce import EVAL_SEED
+from agent.reproduce_report import interval
 from simulation.sim.printing_cell import action_into
 from simulation.worker.scenes.printing_spec import PrintingConfig
 

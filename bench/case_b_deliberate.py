@@ -22,7 +22,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agent.reproduce import read_evals
+from agent.reproduce_report import read_evals
 
 
 def episodes(path: Path, play: int | None = None) -> dict[int, float]:

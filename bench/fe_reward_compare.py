@@ -25,7 +25,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agent.reproduce import interval
+from agent.reproduce_report import interval
 
 COLUMNS = (
     ("tallest_height_m", "tallest structure in the field (cm)", 100.0),

@@ -3,8 +3,8 @@
 For each folder (``NAME=PATH``, one case for all) and algorithm, the evaluation score of every seed that reached
 ``--at`` plays (the mean over its deterministic held-out episodes of the case's score: case A the final stack,
 case B the segments printed), then the median and IQM over the seeds the folders share, with 95 %
-percentile-bootstrap intervals (:func:`agent.reproduce.interval`), collisions and return (the folder's own reward)
-per evaluation play, and the folder's random and constant-action baselines (a return above a baseline's with a
+percentile-bootstrap intervals (:func:`agent.reproduce_report.interval`), collisions and return (the folder's own
+reward) per evaluation play, and the folder's random and constant-action baselines (a return above a baseline's with a
 lower score says the reward's optimum is not the score). Only seeds present in every folder at that play count,
 so that two settings are compared on the same seeds. With two folders, the paired difference per seed.
 
@@ -35,7 +35,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from agent.cases import Case, case_of
-from agent.reproduce import draw_band, interval, read_evals, score_curve
+from agent.reproduce_report import draw_band, interval, read_evals, score_curve
 
 
 def case_of_plan(folder: Path) -> Case:

@@ -54,7 +54,8 @@ from agent.baselines import (
     sweep_positions,
 )
 from agent.cases import CASE_A, CASE_B, Case
-from agent.reproduce import EVAL_SEED, interval
+from agent.reproduce import EVAL_SEED
+from agent.reproduce_report import interval
 from simulation.worker.scenes.printing_spec import PrintingConfig
 
 COLUMNS_A = (("final_stack_blocks", "final stack (blocks)", 1.0), ("max_stack_blocks", "largest stack (blocks)", 1.0),

@@ -19,7 +19,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from agent.reproduce import interval
+from agent.reproduce_report import interval
 
 KEY = "segments_on_blocks"
 

@@ -23,7 +23,8 @@ from agent.cli.common import (
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
-    from agent.reproduce import ReproduceConfig, reproduce, write_report
+    from agent.reproduce import ReproduceConfig, reproduce
+    from agent.reproduce_report import write_report
 
     case = cases.CASES[args.case[-1]]
     if not args.env_explicit:  # the case's in-process env

@@ -17,7 +17,8 @@ import numpy as np
 import psutil
 import pytest
 
-from agent.reproduce import EVAL_SEED, ReproduceConfig, interval, read_evals, reproduce, run_dir
+from agent.reproduce import EVAL_SEED, ReproduceConfig, reproduce
+from agent.reproduce_report import interval, read_evals, run_dir
 
 
 def _rows(path: Path) -> list[dict[str, str]]:
@@ -285,7 +286,7 @@ def test_checkpoint_selection_scores_the_model_best_on_validation_seeds(tmp_path
     """With select_episodes every evaluated model is also scored on validation seeds apart from the held-out ones;
     best.json names the best (the earliest of a tie), its model is kept, and the report scores it held out."""
     from agent.evaluate import load_policy
-    from agent.reproduce import SELECT_SEED, write_report
+    from agent.reproduce_report import SELECT_SEED, write_report
 
     cfg = ReproduceConfig(out=str(tmp_path), seeds=1, algos=["sac"], plays=2, precollect_plays=1, eval_every=1,
                           eval_episodes=1, random_episodes=1, jobs=1, select_episodes=2)
