@@ -2,10 +2,11 @@
 
 ``create_app`` gives a FastAPI app with ``/healthz``, ``/metrics`` (Prometheus text),
 request logging with a request id (``X-Request-ID``), a request-body size limit, and
-one exception handler that maps the kit's domain errors -- and pydantic's validation
-errors -- to JSON ``{"error": code, "detail": text}``. ``/docs`` (Swagger UI) and ``/redoc``
-load their JavaScript and CSS from the service itself (``/docs/assets``, the files that the
-pinned ``fastapi-offline`` package ships), so they work on a machine without internet;
+exception handlers that map the kit's domain errors, pydantic's validation errors, HTTP
+errors (404, 405) and unexpected ones (500) to one JSON body ``{"error": code, "detail": text}``.
+``/docs`` (Swagger UI) and ``/redoc`` load their JavaScript and CSS from the service itself
+(``/docs/assets``, the files that the pinned ``fastapi-offline`` package ships), so they work
+on a machine without internet;
 operation ids are short and unique (``services.openapi.operation_id``).
 """
 

@@ -156,7 +156,7 @@ def add_mean_reg(p: argparse.ArgumentParser) -> None:
 
 def add_critic_relative(p: argparse.ArgumentParser) -> None:
     """``--critic-relative`` (train and reproduce): SAC's (sbx) critic given the action relative to the state."""
-    p.add_argument("--critic-relative", default=None, metavar="tip|OBS:ACT,...",
+    p.add_argument("--critic-relative", default=None, metavar="tip|objects|OBS:ACT,...",
                    help="SAC with --backend sbx: give the critic action[ACT] - obs[OBS] and its norm besides the "
                    "observation and the action, so that it resolves an aim of a few cm; 'tip' (case A with --observe "
                    "heights+tip): the drop's x, y against the tallest stack's (default: none, the plain critic)")
