@@ -159,7 +159,9 @@ def add_critic_relative(p: argparse.ArgumentParser) -> None:
     p.add_argument("--critic-relative", default=None, metavar="tip|objects|OBS:ACT,...",
                    help="SAC with --backend sbx: give the critic action[ACT] - obs[OBS] and its norm besides the "
                    "observation and the action, so that it resolves an aim of a few cm; 'tip' (case A with --observe "
-                   "heights+tip): the drop's x, y against the tallest stack's (default: none, the plain critic)")
+                   "heights+tip): the drop's x, y against the tallest stack's; 'objects' (case b with --observe "
+                   "encoded+objects and the pose action): the print's x, y against each block's structure and the "
+                   "tallest (default: none, the plain critic)")
 
 
 def critic_relative(args: argparse.Namespace, backend: str, algo: str, env_id: str,

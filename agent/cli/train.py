@@ -136,9 +136,10 @@ def cmd_train(args: argparse.Namespace) -> int:
 def goal_kwargs(args: argparse.Namespace, kwargs: dict[str, Any]) -> dict[str, Any]:
     """``kwargs`` with ``--briefs`` and ``--goal-reward``; a :class:`UsageError` for ``--her``, ``--briefs`` or
     ``--goal-reward`` without a goal env."""
-    if args.her and "Goal" not in str(args.env):
-        raise UsageError(f"expected a goal env with --her (--env deepbuilder/PrintingGoal-v0, "
-                         f"deepbuilder/BlockStackingGoal-v0 or their Local ids), got --env {args.env}")
+    goal_ids = "deepbuilder/PrintingGoal-v0, deepbuilder/BlockStackingGoal-v0 or their Local ids"
+    for option, given in (("--her", args.her), ("--goal-reward", args.goal_reward is not None)):
+        if given and "Goal" not in str(args.env):
+            raise UsageError(f"expected a goal env with {option} (--env {goal_ids}), got --env {args.env}")
     if args.briefs is not None and "PrintingGoal" not in str(args.env):
         raise UsageError(f"expected a goal env with --briefs (--env deepbuilder/PrintingGoal-v0 or "
                          f"deepbuilder/PrintingGoalLocal-v0), got --env {args.env}")
@@ -151,9 +152,6 @@ def goal_kwargs(args: argparse.Namespace, kwargs: dict[str, Any]) -> dict[str, A
             raise UsageError(f"--briefs: {exc}") from None
         kwargs["briefs"] = args.briefs
     if args.goal_reward is not None:
-        if "Goal" not in str(args.env):
-            raise UsageError(f"expected a goal env with --goal-reward (--env deepbuilder/PrintingGoal-v0, "
-                             f"deepbuilder/BlockStackingGoal-v0 or their Local ids), got --env {args.env}")
         kwargs["goal_reward"] = args.goal_reward
     return kwargs
 
