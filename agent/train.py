@@ -135,6 +135,9 @@ class TrainConfig:
     her: bool = False
     her_n_sampled_goal: int = 4
     her_strategy: str = "future"
+    #: a printing goal env's learner (SB3 SAC/TD3) reading the goal maps where it acts (agent.goal_features): the
+    #: lack's centroid for actor and critic, the lack at the action's x, y for the critic
+    goal_features: bool = False
 
     def __post_init__(self) -> None:
         defaults = self.case.defaults(self.algo, self.env_kwargs)
@@ -207,11 +210,13 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
         from agent.critic_features import policy_kwargs
 
         common["policy_kwargs"].update(policy_kwargs(cfg.sac_critic_relative))
-    policy = "MlpPolicy"
+    policy: Any = "MlpPolicy"
     if isinstance(venv.observation_space, gym_spaces.Dict):  # a goal env: observation and goals side by side
         policy = "MultiInputPolicy"
+    if cfg.goal_features:
+        policy = _goal_policy(cfg, venv, common["policy_kwargs"])
     if cfg.her:
-        if policy != "MultiInputPolicy":
+        if not isinstance(venv.observation_space, gym_spaces.Dict):
             raise ValueError(f"expected a goal env (Dict observation with achieved_goal and desired_goal, e.g. "
                              f"deepbuilder/PrintingGoalLocal-v0) with her, got {cfg.env_id}")
         from stable_baselines3 import HerReplayBuffer
@@ -248,6 +253,26 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
     del common["tau"]
     return cls(policy, venv, ent_coef=_ent_coef(cfg.sac_ent_coef), policy_delay=cfg.crossq_policy_delay,
                **common)
+
+
+def _goal_policy(cfg: TrainConfig, venv: Any, policy_kwargs: dict[str, Any]) -> Any:
+    """The goal-features policy class for ``cfg`` (its kwargs put into ``policy_kwargs``); a ValueError for a
+    learner or an env it does not fit."""
+    if cfg.backend != "sb3" or cfg.algo not in ("sac", "td3"):
+        raise ValueError(f"expected --backend sb3 with --algo sac or td3 for --goal-features (SB3's goal learners, "
+                         f"as HER), got --backend {cfg.backend} --algo {cfg.algo}")
+    space = venv.observation_space
+    if not (isinstance(space, gym_spaces.Dict) and "desired_goal" in space.spaces
+            and "PrintingGoal" in cfg.env_id):
+        raise ValueError(f"expected a printing goal env (deepbuilder/PrintingGoal-v0 or deepbuilder/"
+                         f"PrintingGoalLocal-v0: its goals are height maps) for --goal-features, got {cfg.env_id}")
+    from agent import goal_features
+
+    cells = np.asarray(venv.env_method("goal_cells", indices=[0])[0], dtype=np.float64)
+    spacing = float(np.min(np.abs(np.diff(np.unique(cells[:, 0]))))) if len(cells) > 1 else 1.0
+    cls, extra = goal_features.policy(cfg.algo, cells.tolist(), sigma=spacing)
+    policy_kwargs.update(extra)
+    return cls
 
 
 def _ent_coef(value: str) -> str | float:

@@ -60,6 +60,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                                                     cfg.env_kwargs) != cfg.sac_critic_relative:
             raise SystemExit(f"expected --critic-relative to give {cfg.sac_critic_relative} (or none) to resume "
                              f"{run_dir}: a resumed run keeps run.json's settings, got {args.critic_relative}")
+        if args.goal_features and not cfg.goal_features:
+            raise SystemExit(f"expected no --goal-features to resume {run_dir} (trained without them): a resumed run "
+                             f"keeps run.json's settings")
         if args.plays is not None:
             cfg.plays = args.plays
         cfg.progress_bar = not args.no_progress
@@ -75,6 +78,11 @@ def cmd_train(args: argparse.Namespace) -> int:
         try:
             learners.check(backend, algo)
             learners.check_mean_reg(backend, algo, args.mean_reg or 0.0)
+            if args.goal_features and (backend != "sb3" or algo not in ("sac", "td3")
+                                       or "PrintingGoal" not in str(args.env)):
+                raise ValueError(f"expected --backend sb3, --algo sac or td3 and a printing goal env (--env "
+                                 f"deepbuilder/PrintingGoalLocal-v0 or PrintingGoal-v0) for --goal-features, got "
+                                 f"--backend {backend} --algo {algo} --env {args.env}")
         except ValueError as exc:
             raise UsageError(f"deepbuilder train: {exc}") from None
         pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))
@@ -87,6 +95,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             env_kwargs=kwargs,
             cluster=cluster_config(args),
             her=args.her,
+            goal_features=args.goal_features,
             n_envs=args.n_envs,
             plays=args.plays if args.plays is not None else 3000,
             seed=args.seed,
@@ -137,7 +146,8 @@ def goal_kwargs(args: argparse.Namespace, kwargs: dict[str, Any]) -> dict[str, A
     """``kwargs`` with ``--briefs`` and ``--goal-reward``; a :class:`UsageError` for ``--her``, ``--briefs`` or
     ``--goal-reward`` without a goal env."""
     goal_ids = "deepbuilder/PrintingGoal-v0, deepbuilder/BlockStackingGoal-v0 or their Local ids"
-    for option, given in (("--her", args.her), ("--goal-reward", args.goal_reward is not None)):
+    for option, given in (("--her", args.her), ("--goal-reward", args.goal_reward is not None),
+                          ("--goal-features", args.goal_features)):
         if given and "Goal" not in str(args.env):
             raise UsageError(f"expected a goal env with {option} (--env {goal_ids}), got --env {args.env}")
     if args.briefs is not None and "PrintingGoal" not in str(args.env):
@@ -221,6 +231,11 @@ def add_parser(sub: Any) -> None:
     t.add_argument("--her", action="store_true", help="Hindsight Experience Replay (SB3's HerReplayBuffer, future "
                    "goals, 4 per transition) on a goal env (--env deepbuilder/PrintingGoal-v0, "
                    "deepbuilder/BlockStackingGoal-v0 or their Local ids)")
+    t.add_argument("--goal-features", action="store_true", help="a printing goal env's learner (sb3 SAC or TD3) "
+                   "that reads the goal maps where it acts: the actor and the critic get where the goal still lacks "
+                   "height (its centroid, total, largest), the critic the lack under the action's x, y and the "
+                   "distance to the nearest lacking cell (agent.goal_features; computed from the relabelled goal "
+                   "with --her)")
     t.add_argument("--briefs", default=None, help="a goal env's briefs: library names, families, splits or "
                    "split:family, comma-separated (e.g. train:column,train:canopy) (default: the env's, train:column)")
     t.add_argument("--goal-reward", choices=("dense", "sparse"), default=None, help="a goal env's reward: dense "

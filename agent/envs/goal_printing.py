@@ -139,6 +139,14 @@ class PrintingGoalEnv(PrintingEnv):
     def _dict(self, obs: np.ndarray) -> dict[str, np.ndarray]:
         return {"observation": obs, "achieved_goal": self._raw.copy(), "desired_goal": self._desired.copy()}
 
+    def goal_cells(self) -> list[list[float]]:
+        """``(k, 2)``: each goal value's cell centre x, y in the pose action's field units (``(x - centre) / half the
+        field's size``), in the goal maps' x-major order (``agent.goal_features`` reads the maps at an action)."""
+        xs, ys = checks.cell_centres(self.scene_cfg, self.cells)
+        (cx, cy), (sx, sy) = self.scene_cfg.field_center, self.scene_cfg.field_size
+        gx, gy = np.meshgrid((xs - cx) / (sx / 2), (ys - cy) / (sy / 2), indexing="ij")
+        return np.stack([gx.reshape(-1), gy.reshape(-1)], axis=1).tolist()
+
     def set_goal(self, goal: Goal) -> None:
         """Put ``goal`` in place of the drawn one (after a reset; a planner or ``deepbuilder design`` states it)."""
         self.goal = goal
