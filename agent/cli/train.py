@@ -146,8 +146,7 @@ def goal_kwargs(args: argparse.Namespace, kwargs: dict[str, Any]) -> dict[str, A
     """``kwargs`` with ``--briefs`` and ``--goal-reward``; a :class:`UsageError` for ``--her``, ``--briefs`` or
     ``--goal-reward`` without a goal env."""
     goal_ids = "deepbuilder/PrintingGoal-v0, deepbuilder/BlockStackingGoal-v0 or their Local ids"
-    for option, given in (("--her", args.her), ("--goal-reward", args.goal_reward is not None),
-                          ("--goal-features", args.goal_features)):
+    for option, given in (("--her", args.her), ("--goal-reward", args.goal_reward is not None)):
         if given and "Goal" not in str(args.env):
             raise UsageError(f"expected a goal env with {option} (--env {goal_ids}), got --env {args.env}")
     if args.briefs is not None and "PrintingGoal" not in str(args.env):
