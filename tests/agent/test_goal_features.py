@@ -5,8 +5,9 @@ saves and loads with its critic, and the CLI refuses the option where it does no
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -26,7 +27,7 @@ CONFIG = {"initial_blocks": (1, 1), "material": "rigid"}
 
 
 @pytest.fixture(scope="module")
-def column_env() -> PrintingGoalEnv:
+def column_env() -> Iterator[PrintingGoalEnv]:
     env = cast(PrintingGoalEnv, gym.make(ENV, briefs="column-low", config=CONFIG).unwrapped)
     env.reset(seed=3)
     yield env
@@ -116,14 +117,15 @@ def test_a_critic_given_the_lookup_values_the_lacking_cell_where_a_plain_one_doe
             q = critic(obs, ar[:, :7])
             loss = sum(((qi[:, 0] - ar[:, 7]) ** 2).mean() for qi in q)
             opt.zero_grad()
-            loss.backward()  # type: ignore[union-attr]
+            loss.backward()
             opt.step()
         obs, _, where = _batch(np.random.default_rng(1), cells, 256)  # held-out goals
         on, off = th.zeros((256, 7)), th.zeros((256, 7))
         on[:, :2] = th.as_tensor(where)
         off[:, :2] = th.as_tensor(where + np.where(where[:, :1] < 0.5, [0.4, 0.0], [-0.4, 0.0]))  # 0.4 beside it
         with th.no_grad():
-            margins[lookup] = float((critic.q1_forward(obs, on) - critic.q1_forward(obs, off)).mean())
+            o: Any = obs
+            margins[lookup] = float((critic.q1_forward(o, on) - critic.q1_forward(o, off)).mean())
     assert margins[True] > 0.6, margins  # the reward is 1 on the cell, 0 off it
     assert margins[True] > margins[False] + 0.3, margins
 
