@@ -5,10 +5,11 @@ with its Wilson interval, and the median segments; with ``--pair A,B`` the per-s
 seeds) and the ratio of the medians.
 
 An arm is ``LABEL=PATTERN`` with ``{seed}`` in the run folder's path; ``--at N`` plays the model kept at play N
-(``RUN/at_N``, a folder with run.json and checkpoint/model.zip) instead of the run's last checkpoint.
+(``RUN/at_N``, a folder with run.json and checkpoint/model.zip) instead of the run's last checkpoint. Each arm plays
+the goal env with its runs' observation and scene config (run.json), ``--config`` over it.
 
 Run: .venv/bin/python bench/brief_learners.py --arm HER=runs/her_s{seed} --arm SAC=runs/sac_s{seed} --seeds 0-4
-     [--at 500] [--briefs held_out:column,held_out:canopy] [--episodes 20] [--pair HER,SAC]
+     [--at 500] [--briefs held_out:column,held_out:canopy] [--episodes 20] [--pair HER,SAC] [--stochastic]
      [--out bench/results/brief_learners.json]
 """
 
@@ -38,6 +39,16 @@ def seeds_of(text: str) -> list[int]:
     return [int(v) for v in text.split(",")]
 
 
+def arm_kwargs(run: Path, config: dict[str, Any]) -> dict[str, Any]:
+    """The goal env's kwargs of a run (its run.json's ``observe`` and ``config``, ``config`` over them; not its
+    briefs, reward or episode length): the observation its model was trained on."""
+    trained = json.loads((run / "run.json").read_text()).get("env_kwargs", {})
+    out: dict[str, Any] = {"config": {**trained.get("config", {}), **config}}
+    if trained.get("observe"):
+        out["observe"] = trained["observe"]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--arm", action="append", required=True, metavar="LABEL=PATTERN")
@@ -47,25 +58,31 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--config", default='{"material": "ninjaflex"}')
     ap.add_argument("--pair", default=None, metavar="A,B")
+    ap.add_argument("--stochastic", action="store_true", help="sample the policies' actions (SAC's squashed "
+                    "Gaussian; torch seeded 0) instead of their means")
     ap.add_argument("--out", default="bench/results/brief_learners.json")
     args = ap.parse_args()
     arms = dict(a.split("=", 1) for a in args.arm)
     seeds, chosen = seeds_of(args.seeds), briefs_mod.select(args.briefs)
     episodes = list(range(HELD_OUT_SEED, HELD_OUT_SEED + args.episodes))
     rows: list[dict[str, Any]] = []
+    if args.stochastic:
+        import torch
+
+        torch.manual_seed(0)
     for brief in chosen:
-        env: Any = gym.make("deepbuilder/PrintingGoalLocal-v0", briefs=[brief],
-                            config=json.loads(args.config)).unwrapped
-        try:
-            for label, pattern in arms.items():
+        for label, pattern in arms.items():
+            env: Any = gym.make("deepbuilder/PrintingGoalLocal-v0", briefs=[brief],
+                                **arm_kwargs(Path(pattern.format(seed=seeds[0])), json.loads(args.config))).unwrapped
+            try:
                 for seed in seeds:
                     run = Path(pattern.format(seed=seed))
                     if args.at is not None:
                         run = run / f"at_{args.at}"
-                    policy = ModelPolicy(load_policy(run), name=label)
+                    policy = ModelPolicy(load_policy(run), name=label, deterministic=not args.stochastic)
                     rows += [{**r, "arm": label, "train_seed": seed} for r in brief_rows(env, policy, episodes)]
-        finally:
-            env.close()
+            finally:
+                env.close()
     table = []
     for brief in chosen:
         for label in arms:
@@ -77,7 +94,8 @@ def main() -> None:
             table.append({"brief": brief.name, "arm": label, "per_seed": per_seed.round(3).tolist(), "median": med,
                           "median_lo": lo, "median_hi": hi, "pooled": k / len(rs), "pooled_lo": plo,
                           "pooled_hi": phi, "segments": float(np.median([r["segments"] for r in rs]))})
-    at = f"at play {args.at}" if args.at is not None else "last checkpoint"
+    at = (f"at play {args.at}" if args.at is not None else "last checkpoint") + (
+        ", sampled actions" if args.stochastic else ", the mean actions")
     print(f"### {at}; {len(seeds)} training seeds x {args.episodes} held-out episodes per brief\n")
     print("| brief | arm | success per training seed | median [95 % CI] | pooled [Wilson 95 %] | segments |")
     print("|---|---|---|---|---|---|")
@@ -105,7 +123,8 @@ def main() -> None:
         "table": table, "pairs": pairs, "rows": rows}, indent=2, default=float))
     print(f"\nwrote {out}\ncommand: .venv/bin/python bench/brief_learners.py " + " ".join(
         f"--arm {a}" for a in args.arm) + f" --seeds {args.seeds}" + (f" --at {args.at}" if args.at else "")
-        + f" --briefs {args.briefs} --episodes {args.episodes}" + (f" --pair {args.pair}" if args.pair else ""))
+        + f" --briefs {args.briefs} --episodes {args.episodes}" + (f" --pair {args.pair}" if args.pair else "")
+        + (" --stochastic" if args.stochastic else ""))
 
 
 if __name__ == "__main__":
