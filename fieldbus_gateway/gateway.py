@@ -13,6 +13,7 @@ from prometheus_client import CollectorRegistry, Counter, Histogram
 
 from fieldbus_gateway.config import GatewayConfig, Settings
 from fieldbus_gateway.drivers import Driver, Variable, make_driver
+from fieldbus_gateway.drivers.base import STOP_RECANCEL_S
 from fieldbus_gateway.errors import OutOfLimits, PlcError, PlcUnavailable, ReadOnly, TypeMismatch, UnknownVariable
 from fieldbus_gateway.traffic import TrafficLog
 from fieldbus_gateway.types import IecType, parse_type
@@ -269,9 +270,14 @@ class SubscriptionHub:
             self._wake[driver].set()
 
     async def stop(self) -> None:
+        pending = set(self._tasks.values())
+        while pending := {t for t in pending if not t.done()}:
+            for task in pending:  # again until they end (see the drivers' stop)
+                task.cancel()
+            await asyncio.wait(pending, timeout=STOP_RECANCEL_S)
         for task in self._tasks.values():
-            task.cancel()
-        await asyncio.gather(*self._tasks.values(), return_exceptions=True)
+            if not task.cancelled() and task.exception() is not None:
+                logger.warning("subscription poll %s ended with %r", task.get_name(), task.exception())
 
     def _wanted(self, driver: str) -> list[Variable]:
         names = set().union(*(s.names for s in self.subscribers)) if self.subscribers else set()
@@ -308,7 +314,8 @@ class SubscriptionHub:
                 else:
                     self._publish({"event": "change", **reading(var, value)}, key)
             with contextlib.suppress(TimeoutError):
-                await asyncio.wait_for(wake.wait(), driver.config.poll_interval_s)
+                async with asyncio.timeout(driver.config.poll_interval_s):
+                    await wake.wait()
             wake.clear()
 
 

@@ -23,6 +23,8 @@ from services.errors import DeepbuilderError
 
 logger = logging.getLogger(__name__)
 T = TypeVar("T")
+#: how long stop() waits for the supervisor after each cancel before it cancels again (s)
+STOP_RECANCEL_S = 0.5
 
 CONNECTING, CONNECTED, UNREACHABLE, STOPPED = "connecting", "connected", "unreachable", "stopped"
 
@@ -100,10 +102,14 @@ class Driver(ABC):
         self._task = asyncio.create_task(self._supervise(), name=f"driver-{self.name}")
 
     async def stop(self) -> None:
-        if self._task is not None:
-            self._task.cancel()
-            with contextlib.suppress(asyncio.CancelledError):
-                await self._task
+        task = self._task
+        while task is not None and not task.done():
+            # cancelled again until it ends: Python 3.11's asyncio.wait_for could swallow a cancel that met its
+            # timeout (bpo-42130), and a gateway whose shutdown waited on such a task never stopped
+            task.cancel()
+            await asyncio.wait({task}, timeout=STOP_RECANCEL_S)
+        if task is not None and not task.cancelled() and task.exception() is not None:
+            logger.warning("driver %s (%s): its supervisor ended with %r", self.name, self.kind, task.exception())
         self._set_state(STOPPED)
         await self._close()
 
@@ -126,8 +132,10 @@ class Driver(ABC):
 
     async def _try_connect(self) -> bool:
         try:
-            await asyncio.wait_for(self._connect(), self.config.timeout_s * 4)
-            found = await asyncio.wait_for(self._lookup_types(self.variables), self.config.timeout_s * 4)
+            async with asyncio.timeout(self.config.timeout_s * 4):
+                await self._connect()
+            async with asyncio.timeout(self.config.timeout_s * 4):
+                found = await self._lookup_types(self.variables)
         except Exception as exc:
             await self._close()
             self._set_state(UNREACHABLE, f"{type(exc).__name__}: {exc}")
@@ -159,7 +167,8 @@ class Driver(ABC):
                 backoff = self.config.backoff_min_s if ok else min(backoff * 2, self.config.backoff_max_s)
                 continue
             try:
-                await asyncio.wait_for(self._down.wait(), self.config.probe_interval_s)
+                async with asyncio.timeout(self.config.probe_interval_s):
+                    await self._down.wait()
             except TimeoutError:
                 if self.variables and not self._lock.locked():
                     with contextlib.suppress(PlcUnavailable):
@@ -175,7 +184,8 @@ class Driver(ABC):
                 raise self.unavailable()
             started = time.perf_counter()
             try:
-                result = await asyncio.wait_for(fn(), self.config.timeout_s)
+                async with asyncio.timeout(self.config.timeout_s):
+                    result = await fn()
             except (ConnectionLost, OSError, TimeoutError, EOFError) as exc:
                 self._observe(op, time.perf_counter() - started, "link_lost")
                 self._mark_down(exc)
