@@ -1,0 +1,7 @@
+#!/bin/bash
+# issue 35: goal features, sparse reward, SAC (SB3), train:column,train:canopy, seeds 1-4 x 1000 plays, HER vs not (code 90a5646); seed 0 is gf_pilot
+cd /work/code/90a5646
+run() { nice -n 5 /work/main/.venv/bin/python -m agent.cli train --env deepbuilder/PrintingGoalLocal-v0 --briefs train:column,train:canopy --goal-reward sparse   --algo sac --plays 1000 --ent-coef auto_0.01 --lr 1e-4 --no-progress --goal-features --seed $1 --run-dir /work/runs/gf_pilot/$2_s$1 ${@:3} > /work/runs/gf_pilot/$2_s$1.log 2>&1; }
+(run 1 her --her; run 2 sac; run 3 her --her; run 4 sac) &
+(run 1 sac; run 2 her --her; run 3 sac; run 4 her --her) &
+wait
