@@ -122,10 +122,17 @@ class GoalLookupCritic(ContinuousCritic):
 
 
 class _GoalPolicyMixin:
-    """make_critic builds a :class:`GoalLookupCritic`; ``goal_cells`` and ``goal_sigma`` survive save and load."""
+    """Before an SB3 policy class: the :class:`GoalFeaturesExtractor` by default, make_critic builds a
+    :class:`GoalLookupCritic`; ``goal_cells`` and ``goal_sigma`` survive save and load."""
 
     goal_cells: list[list[float]]
     goal_sigma: float
+
+    def __init__(self, *args: Any, goal_cells: Sequence[Sequence[float]], goal_sigma: float, **kwargs: Any) -> None:
+        self.goal_cells, self.goal_sigma = [list(map(float, c)) for c in goal_cells], float(goal_sigma)
+        kwargs.setdefault("features_extractor_class", GoalFeaturesExtractor)
+        kwargs.setdefault("features_extractor_kwargs", {"cells": self.goal_cells})
+        super().__init__(*args, **kwargs)
 
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
         kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)  # type: ignore[attr-defined]
@@ -139,19 +146,11 @@ class _GoalPolicyMixin:
 
 
 class GoalSACPolicy(_GoalPolicyMixin, sac_policies.MultiInputPolicy):
-    def __init__(self, *args: Any, goal_cells: list[list[float]], goal_sigma: float, **kwargs: Any) -> None:
-        self.goal_cells, self.goal_sigma = [list(map(float, c)) for c in goal_cells], float(goal_sigma)
-        kwargs.setdefault("features_extractor_class", GoalFeaturesExtractor)
-        kwargs.setdefault("features_extractor_kwargs", {"cells": self.goal_cells})
-        super().__init__(*args, **kwargs)
+    """SB3's SAC MultiInputPolicy reading the goal maps (:class:`_GoalPolicyMixin`)."""
 
 
 class GoalTD3Policy(_GoalPolicyMixin, td3_policies.MultiInputPolicy):
-    def __init__(self, *args: Any, goal_cells: list[list[float]], goal_sigma: float, **kwargs: Any) -> None:
-        self.goal_cells, self.goal_sigma = [list(map(float, c)) for c in goal_cells], float(goal_sigma)
-        kwargs.setdefault("features_extractor_class", GoalFeaturesExtractor)
-        kwargs.setdefault("features_extractor_kwargs", {"cells": self.goal_cells})
-        super().__init__(*args, **kwargs)
+    """SB3's TD3 MultiInputPolicy reading the goal maps (:class:`_GoalPolicyMixin`)."""
 
 
 POLICIES: dict[str, type] = {"sac": GoalSACPolicy, "td3": GoalTD3Policy}
@@ -161,4 +160,4 @@ def policy(algo: str, cells: Sequence[Sequence[float]], sigma: float) -> tuple[t
     """The policy class and its extra ``policy_kwargs`` for ``algo`` (sac or td3); a ValueError otherwise."""
     if algo not in POLICIES:
         raise ValueError(f"expected --algo sac or td3 with --goal-features (SB3's, as HER), got {algo}")
-    return POLICIES[algo], {"goal_cells": [list(map(float, c)) for c in cells], "goal_sigma": float(sigma)}
+    return POLICIES[algo], {"goal_cells": cells, "goal_sigma": sigma}

@@ -46,6 +46,15 @@ def check_mean_reg(backend: str, algo: str, coef: float) -> None:
                          f"built on sbx's SAC), got backend {backend!r} and algo {algo!r}")
 
 
+def check_goal_features(backend: str, algo: str, env_id: str) -> None:
+    """Raise ``ValueError`` unless SB3's SAC or TD3 learns on a printing goal env (``agent.goal_features``: its goals
+    are height maps)."""
+    if backend != "sb3" or algo not in ("sac", "td3") or "PrintingGoal" not in str(env_id):
+        raise ValueError(f"expected --backend sb3, --algo sac or td3 and a printing goal env (--env "
+                         f"deepbuilder/PrintingGoalLocal-v0 or PrintingGoal-v0) for --goal-features, got "
+                         f"--backend {backend} --algo {algo} --env {env_id}")
+
+
 def check_critic_pairs(backend: str, algo: str, pairs: list[list[int]], obs_dim: int | None = None,
                        act_dim: int | None = None) -> None:
     """Raise ``ValueError`` unless ``pairs`` is empty, or sbx's SAC with indices inside the spaces given."""

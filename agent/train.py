@@ -258,14 +258,7 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
 def _goal_policy(cfg: TrainConfig, venv: Any, policy_kwargs: dict[str, Any]) -> Any:
     """The goal-features policy class for ``cfg`` (its kwargs put into ``policy_kwargs``); a ValueError for a
     learner or an env it does not fit."""
-    if cfg.backend != "sb3" or cfg.algo not in ("sac", "td3"):
-        raise ValueError(f"expected --backend sb3 with --algo sac or td3 for --goal-features (SB3's goal learners, "
-                         f"as HER), got --backend {cfg.backend} --algo {cfg.algo}")
-    space = venv.observation_space
-    if not (isinstance(space, gym_spaces.Dict) and "desired_goal" in space.spaces
-            and "PrintingGoal" in cfg.env_id):
-        raise ValueError(f"expected a printing goal env (deepbuilder/PrintingGoal-v0 or deepbuilder/"
-                         f"PrintingGoalLocal-v0: its goals are height maps) for --goal-features, got {cfg.env_id}")
+    learners.check_goal_features(cfg.backend, cfg.algo, cfg.env_id)
     from agent import goal_features
 
     cells = np.asarray(venv.env_method("goal_cells", indices=[0])[0], dtype=np.float64)

@@ -13,7 +13,7 @@ from prometheus_client import CollectorRegistry, Counter, Histogram
 
 from fieldbus_gateway.config import GatewayConfig, Settings
 from fieldbus_gateway.drivers import Driver, Variable, make_driver
-from fieldbus_gateway.drivers.base import STOP_RECANCEL_S
+from fieldbus_gateway.drivers.base import cancel_until_done
 from fieldbus_gateway.errors import OutOfLimits, PlcError, PlcUnavailable, ReadOnly, TypeMismatch, UnknownVariable
 from fieldbus_gateway.traffic import TrafficLog
 from fieldbus_gateway.types import IecType, parse_type
@@ -270,11 +270,7 @@ class SubscriptionHub:
             self._wake[driver].set()
 
     async def stop(self) -> None:
-        pending = set(self._tasks.values())
-        while pending := {t for t in pending if not t.done()}:
-            for task in pending:  # again until they end (see the drivers' stop)
-                task.cancel()
-            await asyncio.wait(pending, timeout=STOP_RECANCEL_S)
+        await cancel_until_done(self._tasks.values())
         for task in self._tasks.values():
             if not task.cancelled() and task.exception() is not None:
                 logger.warning("subscription poll %s ended with %r", task.get_name(), task.exception())

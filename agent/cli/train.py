@@ -78,11 +78,8 @@ def cmd_train(args: argparse.Namespace) -> int:
         try:
             learners.check(backend, algo)
             learners.check_mean_reg(backend, algo, args.mean_reg or 0.0)
-            if args.goal_features and (backend != "sb3" or algo not in ("sac", "td3")
-                                       or "PrintingGoal" not in str(args.env)):
-                raise ValueError(f"expected --backend sb3, --algo sac or td3 and a printing goal env (--env "
-                                 f"deepbuilder/PrintingGoalLocal-v0 or PrintingGoal-v0) for --goal-features, got "
-                                 f"--backend {backend} --algo {algo} --env {args.env}")
+            if args.goal_features:
+                learners.check_goal_features(backend, algo, args.env)
         except ValueError as exc:
             raise UsageError(f"deepbuilder train: {exc}") from None
         pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))

@@ -12,7 +12,7 @@ import contextlib
 import logging
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Awaitable, Callable
+from collections.abc import Awaitable, Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -27,6 +27,17 @@ T = TypeVar("T")
 STOP_RECANCEL_S = 0.5
 
 CONNECTING, CONNECTED, UNREACHABLE, STOPPED = "connecting", "connected", "unreachable", "stopped"
+
+
+async def cancel_until_done(tasks: Iterable[asyncio.Task[Any]]) -> None:
+    """Cancel ``tasks`` and wait for them, cancelling again every :data:`STOP_RECANCEL_S` until all have ended:
+    Python 3.11's ``asyncio.wait_for`` could swallow a cancel that met its timeout (bpo-42130), and a gateway whose
+    shutdown waited on such a task never stopped."""
+    pending = set(tasks)
+    while pending := {t for t in pending if not t.done()}:
+        for task in pending:
+            task.cancel()
+        await asyncio.wait(pending, timeout=STOP_RECANCEL_S)
 
 
 @dataclass
@@ -103,11 +114,8 @@ class Driver(ABC):
 
     async def stop(self) -> None:
         task = self._task
-        while task is not None and not task.done():
-            # cancelled again until it ends: Python 3.11's asyncio.wait_for could swallow a cancel that met its
-            # timeout (bpo-42130), and a gateway whose shutdown waited on such a task never stopped
-            task.cancel()
-            await asyncio.wait({task}, timeout=STOP_RECANCEL_S)
+        if task is not None:
+            await cancel_until_done([task])
         if task is not None and not task.cancelled() and task.exception() is not None:
             logger.warning("driver %s (%s): its supervisor ended with %r", self.name, self.kind, task.exception())
         self._set_state(STOPPED)
