@@ -93,14 +93,27 @@ class ConstantPolicy(_Stateless):
 
 
 class ModelPolicy(_Stateless):
-    """A trained model's ``predict`` (deterministic: the mean action)."""
+    """A trained model's ``predict`` (deterministic: the mean action). ``resample_on_fail``: after a step that
+    printed nothing (not printable, or its tool path failed) the next action is sampled from the policy instead of
+    its mean -- a mean action in a state that a failed print left as it was is the same action, failing again to
+    the end of the play; the scripted oracle likewise tries a variant where a print fails. Sampling uses torch's
+    global generator (seed it for a replay)."""
 
-    def __init__(self, model: Any, name: str = "learned", deterministic: bool = True) -> None:
+    def __init__(self, model: Any, name: str = "learned", deterministic: bool = True,
+                 resample_on_fail: bool = False) -> None:
         self.model, self.name, self.deterministic = model, name, deterministic
+        self.resample_on_fail, self.failed = resample_on_fail, False
+
+    def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:
+        self.failed = False
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        action, _ = self.model.predict(obs, deterministic=self.deterministic)
+        deterministic = self.deterministic and not (self.resample_on_fail and self.failed)
+        action, _ = self.model.predict(obs, deterministic=deterministic)
         return np.asarray(action, dtype=np.float32)
+
+    def after(self, info: dict[str, Any]) -> None:
+        self.failed = not info.get("printable", True) or bool(info.get("toolpath_failed"))
 
 
 class PrintOracle:

@@ -9,8 +9,8 @@ An arm is ``LABEL=PATTERN`` with ``{seed}`` in the run folder's path; ``--at N``
 the goal env with its runs' observation and scene config (run.json), ``--config`` over it.
 
 Run: .venv/bin/python bench/brief_learners.py --arm HER=runs/her_s{seed} --arm SAC=runs/sac_s{seed} --seeds 0-4
-     [--at 500] [--briefs held_out:column,held_out:canopy] [--episodes 20] [--pair HER,SAC] [--stochastic]
-     [--out bench/results/brief_learners.json]
+     [--at 500] [--briefs held_out:column,held_out:canopy] [--episodes 20] [--pair HER,SAC]
+     [--stochastic | --resample-on-fail] [--out bench/results/brief_learners.json]
 """
 
 from __future__ import annotations
@@ -60,13 +60,15 @@ def main() -> None:
     ap.add_argument("--pair", default=None, metavar="A,B")
     ap.add_argument("--stochastic", action="store_true", help="sample the policies' actions (SAC's squashed "
                     "Gaussian; torch seeded 0) instead of their means")
+    ap.add_argument("--resample-on-fail", action="store_true", help="the mean actions, but a sampled one after a "
+                    "step that printed nothing (agent.baselines.ModelPolicy)")
     ap.add_argument("--out", default="bench/results/brief_learners.json")
     args = ap.parse_args()
     arms = dict(a.split("=", 1) for a in args.arm)
     seeds, chosen = seeds_of(args.seeds), briefs_mod.select(args.briefs)
     episodes = list(range(HELD_OUT_SEED, HELD_OUT_SEED + args.episodes))
     rows: list[dict[str, Any]] = []
-    if args.stochastic:
+    if args.stochastic or args.resample_on_fail:
         import torch
 
         torch.manual_seed(0)
@@ -79,7 +81,8 @@ def main() -> None:
                     run = Path(pattern.format(seed=seed))
                     if args.at is not None:
                         run = run / f"at_{args.at}"
-                    policy = ModelPolicy(load_policy(run), name=label, deterministic=not args.stochastic)
+                    policy = ModelPolicy(load_policy(run), name=label, deterministic=not args.stochastic,
+                                         resample_on_fail=args.resample_on_fail)
                     rows += [{**r, "arm": label, "train_seed": seed} for r in brief_rows(env, policy, episodes)]
             finally:
                 env.close()
@@ -95,7 +98,8 @@ def main() -> None:
                           "median_lo": lo, "median_hi": hi, "pooled": k / len(rs), "pooled_lo": plo,
                           "pooled_hi": phi, "segments": float(np.median([r["segments"] for r in rs]))})
     at = (f"at play {args.at}" if args.at is not None else "last checkpoint") + (
-        ", sampled actions" if args.stochastic else ", the mean actions")
+        ", sampled actions" if args.stochastic else ", the mean actions" + (
+            ", sampled after a step that printed nothing" if args.resample_on_fail else ""))
     print(f"### {at}; {len(seeds)} training seeds x {args.episodes} held-out episodes per brief\n")
     print("| brief | arm | success per training seed | median [95 % CI] | pooled [Wilson 95 %] | segments |")
     print("|---|---|---|---|---|---|")
@@ -124,7 +128,7 @@ def main() -> None:
     print(f"\nwrote {out}\ncommand: .venv/bin/python bench/brief_learners.py " + " ".join(
         f"--arm {a}" for a in args.arm) + f" --seeds {args.seeds}" + (f" --at {args.at}" if args.at else "")
         + f" --briefs {args.briefs} --episodes {args.episodes}" + (f" --pair {args.pair}" if args.pair else "")
-        + (" --stochastic" if args.stochastic else ""))
+        + (" --stochastic" if args.stochastic else "") + (" --resample-on-fail" if args.resample_on_fail else ""))
 
 
 if __name__ == "__main__":

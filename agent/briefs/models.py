@@ -36,6 +36,8 @@ Finite = Annotated[float, Field(allow_inf_nan=False)]
 #: a value or a range [lo, hi] drawn uniformly per episode
 Range = Finite | tuple[Finite, Finite]
 Height = Annotated[float, Field(gt=0.0, le=0.5, allow_inf_nan=False)]
+#: a canopy's side (m), or a range of them drawn per episode
+Side = Annotated[float, Field(gt=0.0, le=0.5, allow_inf_nan=False)]
 
 #: the target shapes' library: boxes (centre x, y, z and size x, y, z in m, in the shape's frame: x, y centred on
 #: the placement, z from the table up) -- 9 cm cubes, the segment's size, as the bricks
@@ -82,9 +84,9 @@ class ColumnBrief(_Base):
 
 class CanopyBrief(_Base):
     kind: Literal["canopy"] = "canopy"
-    #: the rectangle's centre x, y (values or ranges) and its size x, y
+    #: the rectangle's centre x, y and its size x, y (values or ranges, each drawn on its own)
     center: tuple[Range, Range]
-    size: tuple[Annotated[float, Field(gt=0.0, le=0.5)], Annotated[float, Field(gt=0.0, le=0.5)]]
+    size: tuple[Side | tuple[Side, Side], Side | tuple[Side, Side]]
     height: Height | tuple[Height, Height] = Field(description="the cover's top at least this high, m")
     tolerance: float = Field(default=0.02, ge=0.0, le=0.1)
     #: the share of the rectangle that must be covered
@@ -249,7 +251,7 @@ def draw(brief: AnyBrief, rng: np.random.Generator, blocks: list[Any]) -> Goal:
         return Goal(brief, "column", (x, y, h), blocks=bl)
     if isinstance(brief, CanopyBrief):
         cx, cy = _draw(brief.center[0], rng), _draw(brief.center[1], rng)
-        sx, sy = brief.size
+        sx, sy = _draw(brief.size[0], rng), _draw(brief.size[1], rng)
         return Goal(brief, "canopy", (cx - sx / 2, cy - sy / 2, cx + sx / 2, cy + sy / 2, _draw(brief.height, rng)),
                     blocks=bl)
     if isinstance(brief, BridgeBrief):

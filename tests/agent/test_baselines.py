@@ -14,6 +14,7 @@ from agent.baselines import (
     ORACLE_YAWS_ONLY,
     AsModel,
     ConstantPolicy,
+    ModelPolicy,
     PrintOracle,
     RandomPolicy,
     StackOracle,
@@ -120,3 +121,32 @@ def test_the_stack_oracle_builds_on_a_stack_that_stands() -> None:
         assert row["final_stack_blocks"] == 3 + 4  # every drop on the standing 3-block stack
     finally:
         env.close()
+
+
+class _Recorder:
+    """A model's ``predict`` interface that records whether the mean was asked (the wrapper's logic only)."""
+
+    def __init__(self) -> None:
+        self.asked: list[bool] = []
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        self.asked.append(deterministic)
+        return np.zeros(3, dtype=np.float32), None
+
+
+@pytest.mark.parametrize("resample", [False, True])
+def test_a_model_policy_samples_after_a_print_that_printed_nothing_only_when_asked(resample: bool) -> None:
+    model = _Recorder()
+    policy = ModelPolicy(model, resample_on_fail=resample)
+    policy.reset(np.zeros(3), {})
+    outcomes = [{"printable": True}, {"printable": False}, {"printable": True, "toolpath_failed": True},
+                {"printable": True}]
+    for info in outcomes:
+        policy.act(np.zeros(3))
+        policy.after(info)
+    policy.act(np.zeros(3))
+    assert model.asked == ([True, True, False, False, True] if resample else [True] * 5)
+    policy.after({"printable": False})
+    policy.reset(np.zeros(3), {})  # a new play starts from the mean
+    policy.act(np.zeros(3))
+    assert model.asked[-1] is True

@@ -63,6 +63,19 @@ def test_a_brief_file_loads_and_draws_within_its_ranges(tmp_path: Path) -> None:
     assert on_block.params[:2] in [(-0.82, 0.1), (-0.64, -0.1)]
 
 
+def test_a_canopy_draws_its_sides_within_their_ranges() -> None:
+    brief = briefs.load("canopy-varied")
+    rng = np.random.default_rng(0)
+    x0, y0, x1, y1, h = np.array([draw(brief, rng, BLOCKS).params for _ in range(50)]).T
+    for side in (x1 - x0, y1 - y0):
+        assert side.min() >= 0.08 - 1e-9 and side.max() <= 0.18 + 1e-9 and side.std() > 0.02
+    assert np.all(h == 0.09) and np.all((x0 + x1) / 2 <= -0.72 + 1e-9)
+    fixed = draw(briefs.load("canopy-small"), np.random.default_rng(0), BLOCKS).params
+    assert fixed[2] - fixed[0] == pytest.approx(0.12) and fixed[3] - fixed[1] == pytest.approx(0.12)
+    with pytest.raises(briefs.BriefError, match="expected size"):
+        briefs.load('{"name": "c", "kind": "canopy", "center": [-0.8, 0], "size": [[0.1, 0.7], 0.1], "height": 0.09}')
+
+
 def test_rays_read_a_box_mesh_exactly() -> None:
     from geometry_service.lib.mesh import box, from_manifold
 
