@@ -41,6 +41,8 @@ def cmd_design(args: argparse.Namespace) -> int:
                          f"--out or add --force")
     if args.model is not None and not (Path(args.model) / "run.json").is_file() and not Path(args.model).is_file():
         raise UsageError(f"expected --model a deepbuilder train run folder or model.zip, got {args.model}")
+    if args.resample_on_fail and args.model is None:
+        raise UsageError("expected --resample-on-fail with --model (a trained policy), got it with the planner")
     if args.manager_url:
         require_manager(args.manager_url)
     import gymnasium as gym
@@ -107,7 +109,11 @@ def _build(env: Any, args: argparse.Namespace, helpers: list[Any]) -> tuple[list
     if args.model is not None:
         from agent.evaluate import load_policy
 
-        policy = ModelPolicy(load_policy(args.model))
+        if args.resample_on_fail:
+            import torch
+
+            torch.manual_seed(args.seed)  # the sampled retries replay with the seed
+        policy = ModelPolicy(load_policy(args.model), resample_on_fail=args.resample_on_fail)
     else:
         policy = BriefOracle(env.scene_cfg)
     obs, info = env.reset(seed=args.seed)
@@ -187,6 +193,8 @@ def add_parser(sub: Any) -> None:
                    help="cem: the planner on the true model (snapshot / restore); scripted: the brief family's script")
     d.add_argument("--model", default=None, help="a trained goal-env run (deepbuilder train --her ...) instead of a "
                    "planner")
+    d.add_argument("--resample-on-fail", action="store_true", help="--model: after a print that printed nothing, "
+                   "a sampled action instead of the policy's mean (which would repeat the failed print)")
     d.add_argument("--seed", type=int, default=0, help="the scene's start (its initial blocks) and the planner's draws")
     d.add_argument("--population", type=int, default=8, help="cem: trial actions per round")
     d.add_argument("--iterations", type=int, default=2, help="cem: rounds per committed action")

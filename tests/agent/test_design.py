@@ -60,6 +60,14 @@ def test_a_bad_brief_is_exit_2_in_one_line(brief: str, message: str, tmp_path: P
     assert not (tmp_path / "d").exists()
 
 
+def test_resample_on_fail_without_a_model_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["design", str(BRIEF), "--out", str(tmp_path / "d"), "--resample-on-fail"])
+    assert exc.value.code == 2
+    assert "expected --resample-on-fail with --model" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
+
+
 def test_the_planner_on_two_instances_designs_the_plan_of_one(tmp_path: Path,
                                                               capsys: pytest.CaptureFixture[str]) -> None:
     plans = []

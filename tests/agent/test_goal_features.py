@@ -5,6 +5,7 @@ saves and loads with its critic, and the CLI refuses the option where it does no
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, cast
@@ -150,6 +151,15 @@ def test_goal_features_train_with_her_save_and_load(tmp_path: Path) -> None:
     obs["desired_goal"][0, 40], obs["desired_goal"][0, 200] = 0.0, 0.5
     a2 = model.predict(obs, deterministic=True)[0]
     assert a1.shape == (1, 7) and not np.allclose(a1, a2)  # the actor reads the goal
+    # deepbuilder design builds with it; its retries after a failed print replay with the seed
+    plans = []
+    for name in ("d1", "d2"):
+        code = main(["design", "column-low", "--model", str(run), "--resample-on-fail", "--seed", "3", "--out",
+                     str(tmp_path / name), "--no-execute", "--config", json.dumps(CONFIG)])
+        assert code in (0, 1)
+        plans.append(json.loads((tmp_path / name / "plan.json").read_text()))
+    assert plans[0]["actions"] and plans[0]["actions"] == plans[1]["actions"]
+    assert plans[0]["model"] == str(run)
 
 
 @pytest.mark.parametrize("extra, expected", [
