@@ -76,11 +76,12 @@ def lookup(obs: dict[str, th.Tensor], actions: th.Tensor, cells: th.Tensor, sigm
 
 class GoalFeaturesExtractor(BaseFeaturesExtractor):
     """The goal env's dict flattened (``observation``, ``achieved_goal``, ``desired_goal``) with the lack's
-    :func:`summary` appended: ``(B, n_obs + 2 k + 5)``."""
+    :func:`summary` appended: ``(B, n_obs + 2 k + 5)``; with ``lack_map`` the lack's ``k`` cells after it."""
 
     cells: th.Tensor
 
-    def __init__(self, observation_space: spaces.Dict, cells: Sequence[Sequence[float]]) -> None:
+    def __init__(self, observation_space: spaces.Dict, cells: Sequence[Sequence[float]],
+                 lack_map: bool = False) -> None:
         missing = [key for key in KEYS if key not in observation_space.spaces]
         if missing:
             raise ValueError(f"expected a goal env's observation with {', '.join(KEYS)}, got keys "
@@ -89,12 +90,14 @@ class GoalFeaturesExtractor(BaseFeaturesExtractor):
         if sizes[1] != sizes[2] or len(cells) != sizes[2]:
             raise ValueError(f"expected goal maps of one cell per x, y ({len(cells)} cells), got achieved "
                              f"{sizes[1]} and desired {sizes[2]} values")
-        super().__init__(observation_space, features_dim=sum(sizes) + N_SUMMARY)
+        self.lack_map = bool(lack_map)
+        super().__init__(observation_space, features_dim=sum(sizes) + N_SUMMARY + (sizes[2] if lack_map else 0))
         self.register_buffer("cells", th.as_tensor(cells, dtype=th.float32))
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         flat = [observations[key].flatten(start_dim=1) for key in KEYS]
-        return th.cat([*flat, summary(observations, self.cells)], dim=1)
+        extra = [lack(observations)[0]] if self.lack_map else []
+        return th.cat([*flat, summary(observations, self.cells), *extra], dim=1)
 
 
 class GoalLookupCritic(ContinuousCritic):
@@ -123,15 +126,19 @@ class GoalLookupCritic(ContinuousCritic):
 
 class _GoalPolicyMixin:
     """Before an SB3 policy class: the :class:`GoalFeaturesExtractor` by default, make_critic builds a
-    :class:`GoalLookupCritic`; ``goal_cells`` and ``goal_sigma`` survive save and load."""
+    :class:`GoalLookupCritic`; ``goal_cells``, ``goal_sigma`` and ``goal_lack_map`` survive save and load (a
+    model saved before ``goal_lack_map`` loads without the lack map)."""
 
     goal_cells: list[list[float]]
     goal_sigma: float
+    goal_lack_map: bool
 
-    def __init__(self, *args: Any, goal_cells: Sequence[Sequence[float]], goal_sigma: float, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, goal_cells: Sequence[Sequence[float]], goal_sigma: float,
+                 goal_lack_map: bool = False, **kwargs: Any) -> None:
         self.goal_cells, self.goal_sigma = [list(map(float, c)) for c in goal_cells], float(goal_sigma)
+        self.goal_lack_map = bool(goal_lack_map)
         kwargs.setdefault("features_extractor_class", GoalFeaturesExtractor)
-        kwargs.setdefault("features_extractor_kwargs", {"cells": self.goal_cells})
+        kwargs.setdefault("features_extractor_kwargs", {"cells": self.goal_cells, "lack_map": self.goal_lack_map})
         super().__init__(*args, **kwargs)
 
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
@@ -141,7 +148,7 @@ class _GoalPolicyMixin:
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()  # type: ignore[misc]
-        data.update(goal_cells=self.goal_cells, goal_sigma=self.goal_sigma)
+        data.update(goal_cells=self.goal_cells, goal_sigma=self.goal_sigma, goal_lack_map=self.goal_lack_map)
         return data
 
 
@@ -156,8 +163,9 @@ class GoalTD3Policy(_GoalPolicyMixin, td3_policies.MultiInputPolicy):
 POLICIES: dict[str, type] = {"sac": GoalSACPolicy, "td3": GoalTD3Policy}
 
 
-def policy(algo: str, cells: Sequence[Sequence[float]], sigma: float) -> tuple[type, dict[str, Any]]:
+def policy(algo: str, cells: Sequence[Sequence[float]], sigma: float, lack_map: bool = False
+           ) -> tuple[type, dict[str, Any]]:
     """The policy class and its extra ``policy_kwargs`` for ``algo`` (sac or td3); a ValueError otherwise."""
     if algo not in POLICIES:
         raise ValueError(f"expected --algo sac or td3 with --goal-features (SB3's, as HER), got {algo}")
-    return POLICIES[algo], {"goal_cells": cells, "goal_sigma": sigma}
+    return POLICIES[algo], {"goal_cells": cells, "goal_sigma": sigma, "goal_lack_map": lack_map}

@@ -138,6 +138,8 @@ class TrainConfig:
     #: a printing goal env's learner (SB3 SAC/TD3) reading the goal maps where it acts (agent.goal_features): the
     #: lack's centroid for actor and critic, the lack at the action's x, y for the critic
     goal_features: bool = False
+    #: with goal_features: the actor and the critic get the lack cell by cell too (agent.goal_features)
+    goal_lack_map: bool = False
 
     def __post_init__(self) -> None:
         defaults = self.case.defaults(self.algo, self.env_kwargs)
@@ -263,7 +265,7 @@ def _goal_policy(cfg: TrainConfig, venv: Any, policy_kwargs: dict[str, Any]) -> 
 
     cells = np.asarray(venv.env_method("goal_cells", indices=[0])[0], dtype=np.float64)
     spacing = float(np.min(np.abs(np.diff(np.unique(cells[:, 0]))))) if len(cells) > 1 else 1.0
-    cls, extra = goal_features.policy(cfg.algo, cells.tolist(), sigma=spacing)
+    cls, extra = goal_features.policy(cfg.algo, cells.tolist(), sigma=spacing, lack_map=cfg.goal_lack_map)
     policy_kwargs.update(extra)
     return cls
 

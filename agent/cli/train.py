@@ -60,6 +60,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                                                     cfg.env_kwargs) != cfg.sac_critic_relative:
             raise SystemExit(f"expected --critic-relative to give {cfg.sac_critic_relative} (or none) to resume "
                              f"{run_dir}: a resumed run keeps run.json's settings, got {args.critic_relative}")
+        if args.goal_lack_map and not cfg.goal_lack_map:
+            raise SystemExit(f"expected no --goal-lack-map to resume {run_dir} (trained without it): a resumed run "
+                             f"keeps run.json's settings")
         if args.goal_features and not cfg.goal_features:
             raise SystemExit(f"expected no --goal-features to resume {run_dir} (trained without them): a resumed run "
                              f"keeps run.json's settings")
@@ -80,6 +83,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             learners.check_mean_reg(backend, algo, args.mean_reg or 0.0)
             if args.goal_features:
                 learners.check_goal_features(backend, algo, args.env)
+            if args.goal_lack_map and not args.goal_features:
+                raise ValueError("expected --goal-lack-map with --goal-features, got it alone")
         except ValueError as exc:
             raise UsageError(f"deepbuilder train: {exc}") from None
         pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))
@@ -93,6 +98,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             cluster=cluster_config(args),
             her=args.her,
             goal_features=args.goal_features,
+            goal_lack_map=args.goal_lack_map,
             n_envs=args.n_envs,
             plays=args.plays if args.plays is not None else 3000,
             seed=args.seed,
@@ -232,6 +238,8 @@ def add_parser(sub: Any) -> None:
                    "height (its centroid, total, largest), the critic the lack under the action's x, y and the "
                    "distance to the nearest lacking cell (agent.goal_features; computed from the relabelled goal "
                    "with --her)")
+    t.add_argument("--goal-lack-map", action="store_true", help="with --goal-features: the networks get the lack "
+                   "(max(desired - achieved, 0) on the required cells) cell by cell too")
     t.add_argument("--briefs", default=None, help="a goal env's briefs: library names, families, splits or "
                    "split:family, comma-separated (e.g. train:column,train:canopy) (default: the env's, train:column)")
     t.add_argument("--goal-reward", choices=("dense", "sparse"), default=None, help="a goal env's reward: dense "

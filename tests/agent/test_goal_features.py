@@ -71,6 +71,39 @@ def test_the_features_read_the_goals_lack_where_the_action_points(column_env: Pr
     assert gf.summary(_obs(desired, desired), cells)[0, 4] == 0.0
 
 
+def test_the_lack_map_appends_the_lack_cell_by_cell_and_survives_the_policys_rebuild(
+        column_env: PrintingGoalEnv) -> None:
+    env = column_env
+    space = cast(spaces.Dict, env.observation_space)
+    cells = [list(c) for c in env.goal_cells()]
+    desired = env._desired.copy()
+    achieved = np.where(desired > 0, desired / 2, 0.3).astype(np.float32)  # half built; a ledge where none is asked
+    obs = {**_obs(desired, achieved), "observation": th.zeros((1, int(np.prod(space["observation"].shape or (0,)))))}
+    plain, with_map = gf.GoalFeaturesExtractor(space, cells), gf.GoalFeaturesExtractor(space, cells, lack_map=True)
+    assert with_map.features_dim == plain.features_dim + len(cells)
+    f = with_map(obs)[0].numpy()
+    assert np.allclose(f[:plain.features_dim], plain(obs)[0].numpy())
+    expected = np.where(desired > 0, desired / 2, 0.0)  # the lack: only on required cells, never the ledge
+    assert np.allclose(f[plain.features_dim:], expected, atol=1e-6) and expected.max() > 0
+    box = spaces.Box(-1.0, 1.0, (7,), np.float32)
+    pol = gf.GoalSACPolicy(space, box, lambda _: 1e-4, goal_cells=cells, goal_sigma=2.0 / 16, goal_lack_map=True)
+    again = gf.GoalSACPolicy(space, box, lambda _: 1e-4, **{
+        k: v for k, v in pol._get_constructor_parameters().items() if k.startswith("goal_")})
+    assert again.actor.features_extractor.features_dim == with_map.features_dim
+    old = gf.GoalSACPolicy(space, box, lambda _: 1e-4, goal_cells=cells, goal_sigma=2.0 / 16)  # saved before the map
+    assert old.actor.features_extractor.features_dim == plain.features_dim
+
+
+def test_the_lack_map_without_the_goal_features_is_one_line(tmp_path: Path,
+                                                            capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--env", ENV, "--her", "--goal-lack-map", "--plays", "1", "--run-dir", str(tmp_path / "x")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "expected --goal-lack-map with --goal-features, got it alone" in err and "\n" not in err
+    assert not (tmp_path / "x").exists()
+
+
 def _critic(lookup: bool, space: spaces.Dict, cells: list[list[float]]) -> ContinuousCritic:
     box = spaces.Box(-1.0, 1.0, (7,), np.float32)
     if lookup:
