@@ -48,6 +48,12 @@ ORACLE_VARIANTS: tuple[tuple[float, float, float], ...] = (
 ORACLE_YAWS_ONLY: tuple[tuple[float, float, float], ...] = tuple((0.0, 0.0, y) for y in ORACLE_YAWS)
 
 
+def printed(info: dict[str, Any]) -> bool:
+    """Whether a printing step's ``info`` says it printed: printable and with a tool path (a reply without the
+    ``printable`` flag, e.g. case A's, counts as printed: nothing there was refused)."""
+    return bool(info.get("printable", True)) and not info.get("toolpath_failed")
+
+
 class Policy(Protocol):
     name: str
 
@@ -113,7 +119,7 @@ class ModelPolicy(_Stateless):
         return np.asarray(action, dtype=np.float32)
 
     def after(self, info: dict[str, Any]) -> None:
-        self.failed = not info.get("printable", True) or bool(info.get("toolpath_failed"))
+        self.failed = not printed(info)
 
 
 class PrintOracle:
@@ -186,7 +192,7 @@ class PrintOracle:
         col = self.current
         if col is None:
             return
-        if info.get("printable") and not info.get("toolpath_failed"):
+        if printed(info):
             col[0], col[1] = col[0] + self.step[0], col[1] + self.step[1]
             col[2] = float(info.get("height_after", col[2]))
             near = [t for t in tops if np.hypot(t[0] - col[0], t[1] - col[1]) < 0.05]

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.baselines import ORACLE_DEPTH, ORACLE_YAWS, ConstantPolicy, Policy
+from agent.baselines import ORACLE_DEPTH, ORACLE_YAWS, ConstantPolicy, Policy, printed
 
 #: the first held-out evaluation seed (agent.reproduce's)
 HELD_OUT_SEED = 100_000
@@ -87,7 +87,7 @@ class BriefOracle:
         point = self.current
         if point is None or point not in self.todo:
             return
-        if info.get("printable") and not info.get("toolpath_failed"):
+        if printed(info):
             point[2] -= 1
             point[3] = 0
             if point[2] <= 0:
