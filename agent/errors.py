@@ -29,3 +29,9 @@ class NoCapacity(WorkerFault):
     """The manager has no free instance slot (503): its message names the sessions that hold the slots."""
 
     code = "no_capacity"
+
+
+class BadEpisodes(InvalidInput, ValueError):
+    """A file of a goal env's episodes (``agent.demos``) that is not one, or does not fit the learner's env."""
+
+    code = "bad_episodes"

@@ -55,6 +55,7 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from agent import cases, learners
 from agent.cluster.errors import NoClusterCapacity
+from agent.demos import Episodes, fill_goal_buffer, is_episodes_file
 from agent.logs import PlayCallback, truncate_plays
 from agent.precollect import Transitions, fill_replay_buffer
 from agent.vec import make_vec_env
@@ -84,7 +85,8 @@ class TrainConfig:
     drops_per_play: int | None = None
     seed: int = 0
     session: str = "train"
-    #: a pre-collected buffer (.npz from ``deepbuilder precollect``) loaded before the first update
+    #: a pre-collected buffer (.npz from ``deepbuilder precollect``: random transitions, or with ``--planner`` a
+    #: goal env's planned episodes, :mod:`agent.demos`) loaded before the first update
     buffer: str | None = None
     buffer_size: int | None = None
     learning_starts: int | None = None
@@ -333,11 +335,16 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
                 model.load_replay_buffer(ckpt / "replay_buffer.pkl")
             logger.info("resuming %s at play %d (%d actions)", run_dir, start_play, model.num_timesteps)
         else:
-            data = Transitions.load(cfg.buffer) if cfg.buffer else None
+            data: Transitions | Episodes | None = None
+            if cfg.buffer:  # a goal env's episodes (the planner's plays) or flat random transitions
+                data = Episodes.load(cfg.buffer) if is_episodes_file(cfg.buffer) else Transitions.load(cfg.buffer)
             model = build_model(cfg, venv, pre_transitions=len(data) if data is not None else 0)
             if data is not None:
                 assert model.replay_buffer is not None
-                added = fill_replay_buffer(model.replay_buffer, data)
+                if isinstance(data, Episodes):
+                    added = fill_goal_buffer(model.replay_buffer, data)
+                else:
+                    added = fill_replay_buffer(model.replay_buffer, data)
                 logger.info("loaded %d pre-collected transitions from %s", added, cfg.buffer)
         cfg.save(run_dir / "run.json")
         model.set_logger(configure(str(_next_segment(run_dir)), ["csv", "tensorboard"]))

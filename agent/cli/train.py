@@ -87,6 +87,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                 raise ValueError("expected --goal-lack-map with --goal-features, got it alone")
         except ValueError as exc:
             raise UsageError(f"deepbuilder train: {exc}") from None
+        check_buffer(args)
         pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))
         kwargs = goal_kwargs(args, env_kwargs(args) if args.cluster else reachable(env_kwargs(args)))
         cfg = TrainConfig(
@@ -145,6 +146,26 @@ def cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def check_buffer(args: argparse.Namespace) -> None:
+    """A :class:`UsageError` for a ``--buffer`` that is not a file, or a goal env's episodes (``precollect
+    --planner``) given to a flat env or to more than one env."""
+    if args.buffer is None:
+        return
+    from agent.demos import is_episodes_file
+
+    path = Path(args.buffer)
+    if not path.is_file():
+        raise UsageError(f"expected --buffer to name an .npz written by deepbuilder precollect, got {path} (no such "
+                         "file)")
+    if is_episodes_file(path):
+        if "Goal" not in str(args.env):
+            raise UsageError(f"expected a goal env (--env deepbuilder/PrintingGoalLocal-v0 ...) with --buffer {path} "
+                             f"(a goal env's planned episodes), got --env {args.env}")
+        if args.n_envs != 1:
+            raise UsageError(f"expected --n-envs 1 with --buffer {path} (whole episodes go into one env's buffer), "
+                             f"got --n-envs {args.n_envs}")
+
+
 def goal_kwargs(args: argparse.Namespace, kwargs: dict[str, Any]) -> dict[str, Any]:
     """``kwargs`` with ``--briefs`` and ``--goal-reward``; a :class:`UsageError` for ``--her``, ``--briefs`` or
     ``--goal-reward`` without a goal env."""
@@ -176,6 +197,11 @@ def cmd_precollect(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     out = Path(args.out)
+    if args.planner:
+        return precollect_planned(args, out)
+    if args.briefs is not None or args.goal_reward is not None or args.successful_only:
+        raise UsageError("expected --briefs, --goal-reward and --successful-only with --planner (random plays take "
+                         "a goal env's own briefs), got them without it")
     venv = make_vec_env(args.env, args.n_envs, reachable(env_kwargs(args)), session=args.session, seed=args.seed)
     try:
         data, figures = collect_random(
@@ -185,6 +211,38 @@ def cmd_precollect(args: argparse.Namespace) -> int:
     finally:
         venv.close()
     path = data.save(out, meta={"env": args.env, **figures})
+    print(json.dumps({"out": str(path), **figures}))
+    return 0
+
+
+def precollect_planned(args: argparse.Namespace, out: Path) -> int:
+    """``precollect --planner``: the planner's plays of a goal env's briefs as whole episodes (:mod:`agent.demos`)."""
+    import gymnasium as gym
+
+    import agent.envs  # noqa: F401  (the ids)
+    from agent.demos import collect_planner
+    from agent.goal_baselines import HELD_OUT_SEED
+
+    if "PrintingGoal" not in str(args.env):
+        raise UsageError(f"expected a printing goal env with --planner (--env deepbuilder/PrintingGoalLocal-v0 or "
+                         f"deepbuilder/PrintingGoal-v0), got --env {args.env}")
+    if args.plays < 1:
+        raise UsageError(f"expected --plays 1 or more, got {args.plays}")
+    seeds = range(args.seed, args.seed + args.plays)
+    if seeds.start < HELD_OUT_SEED + 10_000 and seeds.stop > HELD_OUT_SEED:
+        raise UsageError(f"expected planned plays off the held-out seeds ({HELD_OUT_SEED}-{HELD_OUT_SEED + 9_999}, "
+                         f"where learners are evaluated), got seeds {seeds.start}-{seeds.stop - 1}: choose another "
+                         "--seed (e.g. 200000)")
+    kwargs = goal_kwargs(args, reachable(env_kwargs(args)))
+    kwargs.setdefault("session", args.session)
+    env = gym.make(args.env, **kwargs)
+    try:
+        data, figures = collect_planner(env, list(seeds), successful_only=args.successful_only,
+                                        restarts=args.planner_restarts, seed=args.seed)
+    finally:
+        env.close()
+    path = data.save(out, meta={"env": args.env, "env_kwargs": {k: v for k, v in kwargs.items() if k != "token"},
+                                "seeds": [seeds.start, seeds.stop - 1], **figures})
     print(json.dumps({"out": str(path), **figures}))
     return 0
 
@@ -206,7 +264,9 @@ def add_parser(sub: Any) -> None:
                    "case b) of the run, counting those before a resume (default: 3000, the paper's: hours; --plays 20 "
                    "tries it in a few minutes)")
     t.add_argument("--n-envs", type=int, default=1, help="parallel sessions (one instance each)")
-    t.add_argument("--buffer", default=None, help="pre-collected transitions (.npz from precollect) to start from")
+    t.add_argument("--buffer", default=None, help="pre-collected transitions (.npz from precollect) to start from; "
+                   "on a goal env the planner's episodes (precollect --planner), relabelled by --her like the "
+                   "learner's own plays")
     t.add_argument("--buffer-size", type=int, default=None, help="replay buffer capacity (default: every transition "
                    "of the run)")
     t.add_argument("--learning-starts", type=int, default=None, help="actions before the first update (default: 0 "
@@ -258,5 +318,15 @@ def add_parser(sub: Any) -> None:
     c.add_argument("--session", default="precollect", help="session name prefix on the manager")
     c.add_argument("--seed", type=int, default=0, help="seeds the actions and the envs")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.add_argument("--planner", action="store_true", help="a printing goal env's plays planned with the simulation as "
+                   "the model (agent.planner) instead of random ones, kept as whole episodes for --her; the plays "
+                   "reset with seeds --seed, --seed + 1, ... (off the held-out seeds from 100000)")
+    c.add_argument("--successful-only", action="store_true", help="with --planner: keep only the plays that built "
+                   "their brief")
+    c.add_argument("--planner-restarts", type=int, default=2, help="with --planner: plans again from the reset while "
+                   "a plan fails")
+    c.add_argument("--briefs", default=None, help="with --planner: the goal env's briefs (as train --briefs)")
+    c.add_argument("--goal-reward", choices=("sparse", "dense"), default=None, help="with --planner: the goal env's "
+                   "reward (as train --goal-reward; the learner's must be the same)")
     env_args(c)
-    c.set_defaults(fn=cmd_precollect)
+    c.set_defaults(fn=cmd_precollect, her=False)
