@@ -41,7 +41,7 @@ import logging
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import numpy as np
 import torch
@@ -142,6 +142,9 @@ class TrainConfig:
     goal_features: bool = False
     #: with goal_features: the actor and the critic get the lack cell by cell too (agent.goal_features)
     goal_lack_map: bool = False
+    #: SAC (sb3) with ``buffer`` a goal env's planned episodes: the actor also clones them where its critic rates
+    #: them above its own action, by this coefficient (agent.demo_bc; 0: SAC's loss alone)
+    demo_bc: float = 0.0
 
     def __post_init__(self) -> None:
         defaults = self.case.defaults(self.algo, self.env_kwargs)
@@ -204,7 +207,9 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
         "device": cfg.device,
         "verbose": 0,
     }
-    cls = learners.algo_class(cfg.backend, cfg.algo, cfg.sac_mean_reg)
+    cls = _algo_class(cfg)
+    if cfg.demo_bc:
+        common["demo_bc"] = cfg.demo_bc
     if cfg.sac_critic_relative:
         if not isinstance(venv.observation_space, gym_spaces.Box):
             raise ValueError(f"expected a flat (Box) observation for the relative critic, got "
@@ -257,6 +262,23 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
     del common["tau"]
     return cls(policy, venv, ent_coef=_ent_coef(cfg.sac_ent_coef), policy_delay=cfg.crossq_policy_delay,
                **common)
+
+
+def _algo_class(cfg: TrainConfig) -> Any:
+    """The learner's class: :func:`agent.learners.algo_class`, or SAC with the demonstrations' cloning term
+    (:class:`agent.demo_bc.DemoBCSAC`) where ``demo_bc`` asks for it (sb3 SAC and a buffer of planned episodes,
+    else a ValueError)."""
+    if not cfg.demo_bc:
+        return learners.algo_class(cfg.backend, cfg.algo, cfg.sac_mean_reg)
+    if not cfg.demo_bc > 0 or (cfg.backend, cfg.algo) != ("sb3", "sac"):
+        raise ValueError(f"expected a cloning coefficient > 0 with backend sb3 and algo sac, got {cfg.demo_bc} with "
+                         f"backend {cfg.backend!r} and algo {cfg.algo!r}")
+    if not cfg.buffer or not is_episodes_file(cfg.buffer):
+        raise ValueError(f"expected a buffer of planned episodes (precollect --planner) to clone, got "
+                         f"{cfg.buffer or 'no buffer'}")
+    from agent.demo_bc import DemoBCSAC
+
+    return DemoBCSAC
 
 
 def _goal_policy(cfg: TrainConfig, venv: Any, policy_kwargs: dict[str, Any]) -> Any:
@@ -329,10 +351,13 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
         venv = make_vec_env(cfg.env_id, cfg.n_envs, cfg.env_kwargs, session=cfg.session, seed=cfg.seed)
     try:
         if resume:
-            cls = learners.algo_class(cfg.backend, cfg.algo, cfg.sac_mean_reg)
+            cls = _algo_class(cfg)
             model = cls.load(ckpt / "model.zip", env=venv, device=cfg.device)
             if (ckpt / "replay_buffer.pkl").exists():  # a HerReplayBuffer takes the env back here (SB3)
                 model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+            if cfg.demo_bc:  # the demonstrations are not saved with the model
+                assert cfg.buffer is not None
+                model.set_demos(Episodes.load(cfg.buffer))
             logger.info("resuming %s at play %d (%d actions)", run_dir, start_play, model.num_timesteps)
         else:
             data: Transitions | Episodes | None = None
@@ -343,6 +368,8 @@ def train(cfg: TrainConfig, resume: bool = False, callbacks: list[BaseCallback] 
                 assert model.replay_buffer is not None
                 if isinstance(data, Episodes):
                     added = fill_goal_buffer(model.replay_buffer, data)
+                    if cfg.demo_bc:
+                        cast(Any, model).set_demos(data)  # a DemoBCSAC (_algo_class)
                 else:
                     added = fill_replay_buffer(model.replay_buffer, data)
                 logger.info("loaded %d pre-collected transitions from %s", added, cfg.buffer)

@@ -63,6 +63,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.goal_lack_map and not cfg.goal_lack_map:
             raise SystemExit(f"expected no --goal-lack-map to resume {run_dir} (trained without it): a resumed run "
                              f"keeps run.json's settings")
+        if args.demo_bc is not None and args.demo_bc != cfg.demo_bc:
+            raise SystemExit(f"expected --demo-bc {cfg.demo_bc} (or none) to resume {run_dir}: a resumed run keeps "
+                             f"run.json's settings, got {args.demo_bc}")
         if args.goal_features and not cfg.goal_features:
             raise SystemExit(f"expected no --goal-features to resume {run_dir} (trained without them): a resumed run "
                              f"keeps run.json's settings")
@@ -88,6 +91,15 @@ def cmd_train(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise UsageError(f"deepbuilder train: {exc}") from None
         check_buffer(args)
+        if args.demo_bc is not None:
+            from agent.demos import is_episodes_file
+
+            if not args.demo_bc > 0 or (backend, algo) != ("sb3", "sac"):
+                raise UsageError(f"deepbuilder train: expected --demo-bc > 0 with --backend sb3 and --algo sac, got "
+                                 f"{args.demo_bc} with {backend} {algo}")
+            if args.buffer is None or not is_episodes_file(args.buffer):
+                raise UsageError(f"deepbuilder train: expected --demo-bc with --buffer of planned episodes "
+                                 f"(precollect --planner), got {args.buffer or 'no --buffer'}")
         pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))
         kwargs = goal_kwargs(args, env_kwargs(args) if args.cluster else reachable(env_kwargs(args)))
         cfg = TrainConfig(
@@ -100,6 +112,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             her=args.her,
             goal_features=args.goal_features,
             goal_lack_map=args.goal_lack_map,
+            demo_bc=args.demo_bc or 0.0,
             n_envs=args.n_envs,
             plays=args.plays if args.plays is not None else 3000,
             seed=args.seed,
@@ -298,6 +311,9 @@ def add_parser(sub: Any) -> None:
                    "height (its centroid, total, largest), the critic the lack under the action's x, y and the "
                    "distance to the nearest lacking cell (agent.goal_features; computed from the relabelled goal "
                    "with --her)")
+    t.add_argument("--demo-bc", type=float, default=None, metavar="COEF", help="sb3 SAC with --buffer a goal env's "
+                   "planned episodes (precollect --planner): the actor also clones them where its critic rates them "
+                   "above its own action (Nair et al.'s Q-filter), by COEF (e.g. 1.0)")
     t.add_argument("--goal-lack-map", action="store_true", help="with --goal-features: the networks get the lack "
                    "(max(desired - achieved, 0) on the required cells) cell by cell too")
     t.add_argument("--briefs", default=None, help="a goal env's briefs: library names, families, splits or "

@@ -135,3 +135,91 @@ def test_mistakes_are_one_line(args: list[str], needle: str, tmp_path: Path, cap
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"deepbuilder {args[0]}: expected") and needle in err and "\n" not in err
     assert not (tmp_path / "out").exists() and not (tmp_path / "out.npz").exists()
+
+
+def test_the_clone_term_follows_the_q_filter(tmp_path: Path, planned: tuple[Path, Episodes, dict[str, Any]]) -> None:
+    """Cloned where the critic rates the demonstrated action above the actor's own, not where it does not; the
+    demonstrations are not saved with the model, and a resumed run takes them from its buffer again."""
+    import torch as th
+
+    from agent.demo_bc import DemoBCSAC
+
+    path, data, _ = planned
+    run = tmp_path / "bc"
+    cfg = TrainConfig(algo="sac", env_id=ENV, run_dir=str(run), plays=2, her=True, buffer=str(path), demo_bc=5.0,
+                      sac_actions_per_update=4, batch_size=8, net_arch=[16, 16], checkpoint_every=2,
+                      progress_bar=False, env_kwargs=KWARGS)
+    captured: dict[str, Any] = {}
+
+    class Peek(BaseCallback):
+        def _on_step(self) -> bool:
+            captured["model"] = self.model
+            return True
+
+    train(cfg, callbacks=[Peek()])
+    model = captured["model"]
+    assert isinstance(model, DemoBCSAC) and model._demo_actions is not None
+    assert len(model._demo_actions) == len(data)
+    demo_a = model._demo_actions
+
+    def critic_preferring(demo: bool) -> Any:
+        def q(obs: Any, actions: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
+            gap = ((actions[:, None, :] - demo_a[None]) ** 2).sum(-1).min(dim=1).values[:, None]
+            value = -gap if demo else gap  # highest at a demonstrated action, or lowest there
+            return value, value
+        return q
+
+    model.demo_batch = len(data)
+    real = model.critic
+    try:
+        model.critic = critic_preferring(True)
+        loss, kept = model._clone_loss()
+        assert kept == 1.0 and float(loss.detach()) > 0
+        model.critic = critic_preferring(False)
+        loss, kept = model._clone_loss()
+        assert kept == 0.0 and float(loss.detach()) == 0.0
+    finally:
+        model.critic = real
+    import zipfile
+
+    with zipfile.ZipFile(run / "checkpoint" / "model.zip") as zf:
+        assert "_demo_obs" not in zf.read("data").decode()
+    resumed = TrainConfig.load(run / "run.json")
+    assert resumed.demo_bc == 5.0
+    resumed.plays = 3
+    train(resumed, resume=True, callbacks=[Peek()])
+    assert captured["model"]._demo_actions is not None and len(captured["model"]._demo_actions) == len(data)
+
+
+def test_cloning_pulls_the_mean_action_to_the_demonstration(planned: tuple[Path, Episodes, dict[str, Any]]) -> None:
+    import torch as th
+
+    from agent.demo_bc import DemoBCSAC
+
+    _, data, _ = planned
+    env = gym.make(ENV, **KWARGS)
+    try:
+        model = DemoBCSAC("MultiInputPolicy", env, demo_bc=1.0, demo_batch=len(data), learning_rate=3e-3,
+                          policy_kwargs={"net_arch": [32, 32]}, seed=0)
+        model.set_demos(data)
+        demo_a = cast(th.Tensor, model._demo_actions)
+        model.critic = lambda obs, a: (-((a - demo_a) ** 2).sum(1, keepdim=True),) * 2  # type: ignore[assignment]
+        obs = cast(dict[str, th.Tensor], model._demo_obs)
+        before = float(((model.actor(obs, deterministic=True) - demo_a) ** 2).sum(1).mean())
+        for _ in range(200):
+            loss, _ = model._clone_loss()
+            model.actor.optimizer.zero_grad()
+            loss.backward()
+            model.actor.optimizer.step()
+        after = float(((model.actor(obs, deterministic=True) - demo_a) ** 2).sum(1).mean())
+        assert after < 0.1 * before
+    finally:
+        env.close()
+
+
+def test_demo_bc_needs_planned_episodes(capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--env", ENV, "--demo-bc", "1.0", "--plays", "1", "--run-dir", str(tmp_path / "x")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "expected --demo-bc with --buffer of planned episodes" in err and "\n" not in err
