@@ -205,13 +205,15 @@ def test_cloning_pulls_the_mean_action_to_the_demonstration(planned: tuple[Path,
         demo_a = cast(th.Tensor, model._demo_actions)
         model.critic = lambda obs, a: (-((a - demo_a) ** 2).sum(1, keepdim=True),) * 2  # type: ignore[assignment]
         obs = cast(dict[str, th.Tensor], model._demo_obs)
-        before = float(((model.actor(obs, deterministic=True) - demo_a) ** 2).sum(1).mean())
+        with th.no_grad():
+            before = float(((model.actor(obs, deterministic=True) - demo_a) ** 2).sum(1).mean())
         for _ in range(200):
             loss, _ = model._clone_loss()
             model.actor.optimizer.zero_grad()
             loss.backward()
             model.actor.optimizer.step()
-        after = float(((model.actor(obs, deterministic=True) - demo_a) ** 2).sum(1).mean())
+        with th.no_grad():
+            after = float(((model.actor(obs, deterministic=True) - demo_a) ** 2).sum(1).mean())
         assert after < 0.1 * before
     finally:
         env.close()
