@@ -46,6 +46,19 @@ def check_mean_reg(backend: str, algo: str, coef: float) -> None:
                          f"built on sbx's SAC), got backend {backend!r} and algo {algo!r}")
 
 
+def check_demo_bc(backend: str, algo: str, coef: float, buffer: str | None) -> None:
+    """Raise ``ValueError`` unless the cloning coefficient ``coef`` is > 0 with SB3's SAC and ``buffer`` a goal env's
+    planned episodes (``agent.demo_bc`` clones them)."""
+    if not coef > 0 or (backend, algo) != ("sb3", "sac"):
+        raise ValueError(f"expected --demo-bc > 0 with backend sb3 and algo sac, got {coef} with backend {backend!r} "
+                         f"and algo {algo!r}")
+    from agent.demos import is_episodes_file
+
+    if not buffer or not is_episodes_file(buffer):
+        raise ValueError(f"expected --demo-bc with --buffer of planned episodes (precollect --planner), got "
+                         f"{buffer or 'no --buffer'}")
+
+
 def check_goal_features(backend: str, algo: str, env_id: str) -> None:
     """Raise ``ValueError`` unless SB3's SAC or TD3 learns on a printing goal env (``agent.goal_features``: its goals
     are height maps)."""

@@ -270,12 +270,7 @@ def _algo_class(cfg: TrainConfig) -> Any:
     else a ValueError)."""
     if not cfg.demo_bc:
         return learners.algo_class(cfg.backend, cfg.algo, cfg.sac_mean_reg)
-    if not cfg.demo_bc > 0 or (cfg.backend, cfg.algo) != ("sb3", "sac"):
-        raise ValueError(f"expected a cloning coefficient > 0 with backend sb3 and algo sac, got {cfg.demo_bc} with "
-                         f"backend {cfg.backend!r} and algo {cfg.algo!r}")
-    if not cfg.buffer or not is_episodes_file(cfg.buffer):
-        raise ValueError(f"expected a buffer of planned episodes (precollect --planner) to clone, got "
-                         f"{cfg.buffer or 'no buffer'}")
+    learners.check_demo_bc(cfg.backend, cfg.algo, cfg.demo_bc, cfg.buffer)
     from agent.demo_bc import DemoBCSAC
 
     return DemoBCSAC

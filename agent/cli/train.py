@@ -88,18 +88,11 @@ def cmd_train(args: argparse.Namespace) -> int:
                 learners.check_goal_features(backend, algo, args.env)
             if args.goal_lack_map and not args.goal_features:
                 raise ValueError("expected --goal-lack-map with --goal-features, got it alone")
+            if args.demo_bc is not None:
+                learners.check_demo_bc(backend, algo, args.demo_bc, args.buffer)
         except ValueError as exc:
             raise UsageError(f"deepbuilder train: {exc}") from None
         check_buffer(args)
-        if args.demo_bc is not None:
-            from agent.demos import is_episodes_file
-
-            if not args.demo_bc > 0 or (backend, algo) != ("sb3", "sac"):
-                raise UsageError(f"deepbuilder train: expected --demo-bc > 0 with --backend sb3 and --algo sac, got "
-                                 f"{args.demo_bc} with {backend} {algo}")
-            if args.buffer is None or not is_episodes_file(args.buffer):
-                raise UsageError(f"deepbuilder train: expected --demo-bc with --buffer of planned episodes "
-                                 f"(precollect --planner), got {args.buffer or 'no --buffer'}")
         pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))
         kwargs = goal_kwargs(args, env_kwargs(args) if args.cluster else reachable(env_kwargs(args)))
         cfg = TrainConfig(
