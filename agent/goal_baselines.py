@@ -1,6 +1,7 @@
 """The references of building to a brief (issue 35), played as a learner is evaluated: per brief family a scripted
 policy that reads the goal (:class:`BriefOracle`), beside :class:`agent.baselines.RandomPolicy`, the best constant
-action (:func:`best_constant_goal`) and the planner (:mod:`agent.planner`).
+action (:func:`best_constant_goal`; absolute, or in the goal's frame of :mod:`agent.goal_anchor`) and the planner
+(:mod:`agent.planner`).
 
 :func:`brief_rows` plays one episode per seed on a goal env (:class:`agent.envs.goal_printing.PrintingGoalEnv`)
 and returns a row per episode: the brief, its family, the exact check's success and distance, the actions spent
@@ -149,9 +150,11 @@ def summary(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def best_constant_goal(env: Any, seeds: Sequence[int], *, iterations: int = 3, population: int = 8, elite: int = 2,
-                       seed: int = 0, progress: Callable[[int, float], None] | None = None) -> np.ndarray:
+                       seed: int = 0, progress: Callable[[int, float], None] | None = None,
+                       policy_of: Callable[[np.ndarray], Policy] = ConstantPolicy) -> np.ndarray:
     """The best constant action for the env's briefs by the cross-entropy method on training ``seeds``: scored by
-    the success rate plus (1 - the mean distance) / 10 (a tie-break toward nearer misses)."""
+    the success rate plus (1 - the mean distance) / 10 (a tie-break toward nearer misses). ``policy_of`` plays a
+    candidate (e.g. :class:`agent.goal_anchor.AnchoredConstantPolicy`: a constant in the goal's frame)."""
     rng = np.random.default_rng(seed)
     size = int(np.prod(env.action_space.shape))
     mean, std = np.zeros(size), np.full(size, 0.6)
@@ -160,7 +163,7 @@ def best_constant_goal(env: Any, seeds: Sequence[int], *, iterations: int = 3, p
         cands = np.clip(rng.normal(mean, std, (population, size)), -1.0, 1.0)
         scores = []
         for a in cands:
-            rows = brief_rows(env, ConstantPolicy(a), seeds)
+            rows = brief_rows(env, policy_of(a), seeds)
             scores.append(np.mean([r["success"] for r in rows]) + (1 - np.mean([r["distance"] for r in rows])) / 10)
         order = np.argsort(scores)[::-1]
         if scores[order[0]] > best_s:

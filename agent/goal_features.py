@@ -18,7 +18,9 @@ relabelled goals get their own features (nothing is stored with a transition):
   to the nearest lacking cell, and ``a - c`` with its norm.
 
 The action stays absolute (the pose action's first two values are x, y over the field), so the baselines are the
-same and a relabelled transition keeps its meaning. SB3's SAC and TD3 only (HER is SB3's here).
+same and a relabelled transition keeps its meaning. With ``goal_anchor`` (SAC) the actor's x, y mean is offset by
+the lack's centroid (:class:`AnchoredActor`, :mod:`agent.goal_anchor`): it outputs an aim in the goal's frame, the
+action it stores still absolute. SB3's SAC and TD3 only (HER is SB3's here).
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.sac import policies as sac_policies
 from stable_baselines3.td3 import policies as td3_policies
+
+from agent.goal_anchor import ANCHOR_CLIP
 
 #: features the extractor appends to the flattened dict: the lack's centroid x, y, its total, largest, any
 N_SUMMARY = 5
@@ -124,19 +128,37 @@ class GoalLookupCritic(ContinuousCritic):
         return self.q_networks[0](self._input(obs, actions, False))  # type: ignore[arg-type]
 
 
+class AnchoredActor(sac_policies.Actor):
+    """SB3's SAC actor acting in the goal's frame (``--goal-anchor``, :mod:`agent.goal_anchor`): the x, y
+    pre-squash mean offset by ``atanh(clip(c))``, ``c`` the lack's centroid of :func:`summary`."""
+
+    cells: th.Tensor
+
+    def __init__(self, *args: Any, cells: Sequence[Sequence[float]], **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.register_buffer("cells", th.as_tensor(cells, dtype=th.float32))
+
+    def get_action_dist_params(self, obs: Any) -> tuple[th.Tensor, th.Tensor, dict[str, th.Tensor]]:
+        mean, log_std, kwargs = super().get_action_dist_params(obs)
+        c = th.clamp(summary(obs, self.cells)[:, :2], -ANCHOR_CLIP, ANCHOR_CLIP)
+        return th.cat([mean[:, :2] + th.atanh(c), mean[:, 2:]], dim=1), log_std, kwargs
+
+
 class _GoalPolicyMixin:
     """Before an SB3 policy class: the :class:`GoalFeaturesExtractor` by default, make_critic builds a
-    :class:`GoalLookupCritic`; ``goal_cells``, ``goal_sigma`` and ``goal_lack_map`` survive save and load (a
-    model saved before ``goal_lack_map`` loads without the lack map)."""
+    :class:`GoalLookupCritic`, and with ``goal_anchor`` (SAC) make_actor an :class:`AnchoredActor`;
+    ``goal_cells``, ``goal_sigma``, ``goal_lack_map`` and ``goal_anchor`` survive save and load (a model saved
+    before one of them loads without it)."""
 
     goal_cells: list[list[float]]
     goal_sigma: float
     goal_lack_map: bool
+    goal_anchor: bool
 
     def __init__(self, *args: Any, goal_cells: Sequence[Sequence[float]], goal_sigma: float,
-                 goal_lack_map: bool = False, **kwargs: Any) -> None:
+                 goal_lack_map: bool = False, goal_anchor: bool = False, **kwargs: Any) -> None:
         self.goal_cells, self.goal_sigma = [list(map(float, c)) for c in goal_cells], float(goal_sigma)
-        self.goal_lack_map = bool(goal_lack_map)
+        self.goal_lack_map, self.goal_anchor = bool(goal_lack_map), bool(goal_anchor)
         kwargs.setdefault("features_extractor_class", GoalFeaturesExtractor)
         kwargs.setdefault("features_extractor_kwargs", {"cells": self.goal_cells, "lack_map": self.goal_lack_map})
         super().__init__(*args, **kwargs)
@@ -148,24 +170,43 @@ class _GoalPolicyMixin:
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()  # type: ignore[misc]
-        data.update(goal_cells=self.goal_cells, goal_sigma=self.goal_sigma, goal_lack_map=self.goal_lack_map)
+        data.update(goal_cells=self.goal_cells, goal_sigma=self.goal_sigma, goal_lack_map=self.goal_lack_map,
+                    goal_anchor=self.goal_anchor)
         return data
 
 
 class GoalSACPolicy(_GoalPolicyMixin, sac_policies.MultiInputPolicy):
     """SB3's SAC MultiInputPolicy reading the goal maps (:class:`_GoalPolicyMixin`)."""
 
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> sac_policies.Actor:
+        if not self.goal_anchor:
+            return super().make_actor(features_extractor)
+        kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        return AnchoredActor(**kwargs, cells=self.goal_cells).to(self.device)
+
 
 class GoalTD3Policy(_GoalPolicyMixin, td3_policies.MultiInputPolicy):
-    """SB3's TD3 MultiInputPolicy reading the goal maps (:class:`_GoalPolicyMixin`)."""
+    """SB3's TD3 MultiInputPolicy reading the goal maps (:class:`_GoalPolicyMixin`; no anchor: its actor squashes
+    inside its network)."""
+
+    def __init__(self, *args: Any, goal_anchor: bool = False, **kwargs: Any) -> None:
+        if goal_anchor:
+            raise ValueError("expected --algo sac with --goal-anchor (SAC's actor squashes after its mean), got td3")
+        super().__init__(*args, **kwargs)
 
 
 POLICIES: dict[str, type] = {"sac": GoalSACPolicy, "td3": GoalTD3Policy}
 
 
-def policy(algo: str, cells: Sequence[Sequence[float]], sigma: float, lack_map: bool = False
+def policy(algo: str, cells: Sequence[Sequence[float]], sigma: float, lack_map: bool = False, anchor: bool = False
            ) -> tuple[type, dict[str, Any]]:
-    """The policy class and its extra ``policy_kwargs`` for ``algo`` (sac or td3); a ValueError otherwise."""
+    """The policy class and its extra ``policy_kwargs`` for ``algo`` (sac or td3; the anchor sac only); a
+    ValueError otherwise."""
     if algo not in POLICIES:
         raise ValueError(f"expected --algo sac or td3 with --goal-features (SB3's, as HER), got {algo}")
-    return POLICIES[algo], {"goal_cells": cells, "goal_sigma": sigma, "goal_lack_map": lack_map}
+    if anchor and algo != "sac":
+        raise ValueError(f"expected --algo sac with --goal-anchor (SAC's actor squashes after its mean), got {algo}")
+    extra: dict[str, Any] = {"goal_cells": cells, "goal_sigma": sigma, "goal_lack_map": lack_map}
+    if anchor:
+        extra["goal_anchor"] = True
+    return POLICIES[algo], extra

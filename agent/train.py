@@ -142,6 +142,9 @@ class TrainConfig:
     goal_features: bool = False
     #: with goal_features: the actor and the critic get the lack cell by cell too (agent.goal_features)
     goal_lack_map: bool = False
+    #: with goal_features, SAC: the actor's x, y anchored at the lack's centroid, acting in the goal's frame
+    #: (agent.goal_anchor)
+    goal_anchor: bool = False
     #: SAC (sb3) with ``buffer`` a goal env's planned episodes: the actor also clones them where its critic rates
     #: them above its own action, by this coefficient (agent.demo_bc; 0: SAC's loss alone)
     demo_bc: float = 0.0
@@ -284,7 +287,8 @@ def _goal_policy(cfg: TrainConfig, venv: Any, policy_kwargs: dict[str, Any]) -> 
 
     cells = np.asarray(venv.env_method("goal_cells", indices=[0])[0], dtype=np.float64)
     spacing = float(np.min(np.abs(np.diff(np.unique(cells[:, 0]))))) if len(cells) > 1 else 1.0
-    cls, extra = goal_features.policy(cfg.algo, cells.tolist(), sigma=spacing, lack_map=cfg.goal_lack_map)
+    cls, extra = goal_features.policy(cfg.algo, cells.tolist(), sigma=spacing, lack_map=cfg.goal_lack_map,
+                                       anchor=cfg.goal_anchor)
     policy_kwargs.update(extra)
     return cls
 

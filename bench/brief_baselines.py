@@ -1,5 +1,7 @@
 """Building to a brief (issue 35): per brief, on held-out seeds (from 100000), random actions, the best constant
-action (the cross-entropy method on training seeds 0.., scored on the held-out ones), the brief family's scripted
+action (the cross-entropy method on training seeds 0.., scored on the held-out ones; and the best constant in the
+goal's frame, ``anchored_constant``: a fixed offset from where the goal lacks, the constant of a ``--goal-anchor``
+learner), the brief family's scripted
 policy, the planner on the true model (snapshot / restore), and any trained goal-env runs. Reported per policy and
 brief: the exact check's success rate with a Wilson 95 % interval, the median distance, actions, segments and
 simulated actions (the planner's trials and committed acts; for the others their actions).
@@ -30,10 +32,11 @@ import gymnasium as gym
 import agent.envs  # noqa: F401  (registration)
 from agent import briefs as briefs_mod
 from agent.baselines import ConstantPolicy, ModelPolicy, RandomPolicy
+from agent.goal_anchor import AnchoredConstantPolicy
 from agent.goal_baselines import HELD_OUT_SEED, BriefOracle, best_constant_goal, brief_rows, summary
 from agent.planner import CemPlanner
 
-POLICIES = ("random", "scripted", "best_constant", "planner")
+POLICIES = ("random", "scripted", "best_constant", "anchored_constant", "planner")
 
 
 def per_segment(rows: list[dict[str, Any]], brief: str, policy: str) -> float:
@@ -94,6 +97,15 @@ def main() -> None:
                 const.name = "best_constant"
                 timings[f"cem_constant_{brief.name}"] = time.perf_counter() - t0
                 policies.append(const)
+            if not args.no_constant and "anchored_constant" in wanted:  # the constant of a --goal-anchor learner
+                t0 = time.perf_counter()
+                cells = env.goal_cells()
+                best = best_constant_goal(env, list(range(args.select)),
+                                          policy_of=lambda a, c=cells: AnchoredConstantPolicy(a, c))
+                anchored = AnchoredConstantPolicy(best, cells)
+                anchored.name = "anchored_constant"
+                timings[f"cem_anchored_constant_{brief.name}"] = time.perf_counter() - t0
+                policies.append(anchored)
             for item in args.run:
                 label, _, run_dir = item.partition("=")
                 from agent.evaluate import load_policy

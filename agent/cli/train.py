@@ -63,6 +63,9 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.goal_lack_map and not cfg.goal_lack_map:
             raise SystemExit(f"expected no --goal-lack-map to resume {run_dir} (trained without it): a resumed run "
                              f"keeps run.json's settings")
+        if args.goal_anchor and not cfg.goal_anchor:
+            raise SystemExit(f"expected no --goal-anchor to resume {run_dir} (trained without it): a resumed run "
+                             f"keeps run.json's settings")
         if args.demo_bc is not None and args.demo_bc != cfg.demo_bc:
             raise SystemExit(f"expected --demo-bc {cfg.demo_bc} (or none) to resume {run_dir}: a resumed run keeps "
                              f"run.json's settings, got {args.demo_bc}")
@@ -88,6 +91,9 @@ def cmd_train(args: argparse.Namespace) -> int:
                 learners.check_goal_features(backend, algo, args.env)
             if args.goal_lack_map and not args.goal_features:
                 raise ValueError("expected --goal-lack-map with --goal-features, got it alone")
+            if args.goal_anchor and not (args.goal_features and algo == "sac"):
+                raise ValueError(f"expected --goal-anchor with --goal-features and --algo sac, got it with "
+                                 f"--algo {algo}{'' if args.goal_features else ' and no --goal-features'}")
             if args.demo_bc is not None:
                 learners.check_demo_bc(backend, algo, args.demo_bc, args.buffer)
         except ValueError as exc:
@@ -105,6 +111,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             her=args.her,
             goal_features=args.goal_features,
             goal_lack_map=args.goal_lack_map,
+            goal_anchor=args.goal_anchor,
             demo_bc=args.demo_bc or 0.0,
             n_envs=args.n_envs,
             plays=args.plays if args.plays is not None else 3000,
@@ -309,6 +316,9 @@ def add_parser(sub: Any) -> None:
                    "above its own action (Nair et al.'s Q-filter), by COEF (e.g. 1.0)")
     t.add_argument("--goal-lack-map", action="store_true", help="with --goal-features: the networks get the lack "
                    "(max(desired - achieved, 0) on the required cells) cell by cell too")
+    t.add_argument("--goal-anchor", action="store_true", help="with --goal-features and sb3 SAC: the actor acts in "
+                   "the goal's frame, its print's x, y an offset from where the goal still lacks height "
+                   "(agent.goal_anchor), so that an aim learnt on one placement carries to another")
     t.add_argument("--briefs", default=None, help="a goal env's briefs: library names, families, splits or "
                    "split:family, comma-separated (e.g. train:column,train:canopy) (default: the env's, train:column)")
     t.add_argument("--goal-reward", choices=("dense", "sparse"), default=None, help="a goal env's reward: dense "

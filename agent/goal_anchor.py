@@ -1,0 +1,65 @@
+"""An actor that acts in the goal's frame: its print's x, y anchored at where the goal still lacks height
+(``deepbuilder train --goal-features --goal-anchor``; issue 35).
+
+Why: the held-out canopy stands in the right third of the field, where no training brief put one. An actor whose
+x, y output is absolute must extrapolate its aim there from inputs it never saw, and the learners of issue 35 did
+not (0.15-0.45 against 0.55-0.70 on the training canopies' own held-out seeds). Here the actor's x, y pre-squash
+mean is offset by the *lack's centroid* ``c`` (:func:`agent.goal_features.summary`, field units), so that a zero
+output prints where the brief still needs material and what the network learns is an offset from there:
+
+    mu_xy = atanh(clip(c, -C, C)) + f_xy(s),    a_xy = tanh(mu_xy + sigma * eps)
+
+with ``C`` = :data:`ANCHOR_CLIP` (tanh's inverse stays finite), the other action values as SAC's. The anchor is
+recomputed from each observation, so Hindsight Experience Replay's relabelled goals get their own (the stored
+action stays absolute, and a relabelled transition keeps its meaning). A constant network output in this frame is
+"print at a fixed offset from where it lacks": :class:`AnchoredConstantPolicy` plays it, so that the best such
+constant (searched as the absolute one, :func:`agent.goal_baselines.best_constant_goal`) stands beside a learner
+that uses it. SB3's SAC only (TD3's actor squashes inside its network); the actor is
+:class:`agent.goal_features.AnchoredActor` (torch), this module numpy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+
+from agent.baselines import ConstantPolicy
+
+#: the anchor's largest |x|, |y| in field units before tanh's inverse (atanh(0.95) = 1.83)
+ANCHOR_CLIP = 0.95
+
+
+def lack_centroid(obs: Mapping[str, Any], cells: np.ndarray) -> np.ndarray:
+    """``(2,)`` float64: the lack's centroid x, y (field units) of one goal observation (``achieved_goal``,
+    ``desired_goal`` ``(k,)``; ``cells`` ``(k, 2)``), as :func:`agent.goal_features.summary` computes it (0, 0 when
+    nothing lacks)."""
+    desired = np.asarray(obs["desired_goal"], dtype=np.float64).reshape(-1)
+    achieved = np.asarray(obs["achieved_goal"], dtype=np.float64).reshape(-1)
+    short = np.maximum(desired - achieved, 0.0) * (desired > 0)
+    total = float(short.sum())
+    return np.asarray(short @ cells / max(total, 1e-6), dtype=np.float64)
+
+
+def anchored(a: np.ndarray, centroid: np.ndarray) -> np.ndarray:
+    """The absolute action of ``a`` ``(n,)`` in the goal's frame: x, y ``tanh(atanh(clip(c)) + atanh(a_xy))``, the
+    rest as they are (a zero x, y prints at ``centroid``)."""
+    out = np.array(a, dtype=np.float64)
+    c = np.clip(centroid, -ANCHOR_CLIP, ANCHOR_CLIP)
+    out[:2] = np.tanh(np.arctanh(c) + np.arctanh(np.clip(out[:2], -0.999, 0.999)))
+    return out.astype(np.float32)
+
+
+class AnchoredConstantPolicy(ConstantPolicy):
+    """A constant action in the goal's frame (:func:`anchored`): the print at a fixed offset from the lack's
+    centroid of each observation, the other values fixed."""
+
+    name = "constant in the goal's frame"
+
+    def __init__(self, action: np.ndarray, cells: Sequence[Sequence[float]]) -> None:
+        super().__init__(action)
+        self.cells = np.asarray(cells, dtype=np.float64)
+
+    def act(self, obs: Any) -> np.ndarray:
+        return anchored(super().act(obs), lack_centroid(obs, self.cells))
