@@ -98,6 +98,27 @@ class ConstantPolicy(_Stateless):
         return self.action.copy()
 
 
+class RelativeConstantPolicy(ConstantPolicy):
+    """A constant action in the frame of an actor anchored on the observation (``--actor-relative``,
+    :class:`agent.critic_features.AnchoredSquashedGaussianActor`): action value ``a_k`` is
+    ``tanh(atanh(clip(obs[o_k], +-0.95)) + atanh(action[a_k]))`` for each pair ``(o_k, a_k)``, the rest fixed; a zero
+    value drops on what the observation locates (the tip)."""
+
+    name = "constant in the actor's frame"
+
+    def __init__(self, action: Sequence[float] | np.ndarray, pairs: Sequence[Sequence[int]]) -> None:
+        super().__init__(action)
+        self.pairs = [(int(o), int(a)) for o, a in pairs]
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        out = self.action.astype(np.float64)
+        flat = np.asarray(obs, dtype=np.float64).reshape(-1)
+        for o, a in self.pairs:
+            anchor = np.arctanh(np.clip(flat[o], -0.95, 0.95))
+            out[a] = np.tanh(anchor + np.arctanh(np.clip(out[a], -0.999, 0.999)))
+        return out.astype(np.float32)
+
+
 class ModelPolicy(_Stateless):
     """A trained model's ``predict`` (deterministic: the mean action). ``resample_on_fail``: after a step that
     printed nothing (not printable, or its tool path failed) the next action is sampled from the policy instead of
@@ -321,11 +342,13 @@ class CemResult:
 
 def best_constant(env: Any, case: Case, seeds: Sequence[int], score: str, *, size: int, iterations: int = 5,
                   population: int = 12, elite: int = 3, seed: int = 0,
-                  progress: Callable[[int, float, float], None] | None = None) -> CemResult:
+                  progress: Callable[[int, float, float], None] | None = None,
+                  policy_of: Callable[[np.ndarray], Policy] = ConstantPolicy) -> CemResult:
     """The best constant action by the cross-entropy method: ``population`` constant actions a round drawn from a
     Gaussian over ``[-1, 1]^size`` (clipped), each played on every one of ``seeds`` (training seeds, not the
     held-out ones) and scored by the mean of the evaluation column ``score``; the ``elite`` best refit the Gaussian.
-    The centre of the box starts the search, and the best action seen is returned."""
+    The centre of the box starts the search, and the best action seen is returned. ``policy_of`` plays a
+    candidate (e.g. :class:`RelativeConstantPolicy`: a constant in an anchored actor's frame)."""
     rng = np.random.default_rng(seed)
     mean, std = np.zeros(size), np.full(size, 0.6)
     best_a, best_s = np.zeros(size), -np.inf
@@ -334,7 +357,8 @@ def best_constant(env: Any, case: Case, seeds: Sequence[int], score: str, *, siz
         cands = np.clip(rng.normal(mean, std, (population, size)), -1.0, 1.0)
         if it == 0:
             cands[0] = 0.0
-        scores = np.array([np.mean([r[score] for r in rows_of(env, ConstantPolicy(a), seeds, case)]) for a in cands])
+        scores = np.array([np.mean([r[score] for r in rows_of(env, policy_of(a), seeds, case)])
+                           for a in cands])
         order = np.argsort(-scores)
         if scores[order[0]] > best_s:
             best_a, best_s = cands[order[0]].copy(), float(scores[order[0]])

@@ -14,6 +14,11 @@ index pairs ``(o_k, a_k)`` (:mod:`agent.relative` names them per case) and one n
 changes: the action stays absolute (a constant action gains nothing, so the best-constant baseline is the same),
 and the actor sees the observation as before.
 
+``--actor-relative`` (:class:`AnchoredSquashedGaussianActor`) does the same for the actor: its pre-tanh mean of
+action value ``a_k`` is offset by ``atanh(clip(obs[o_k]))``, so that a zero output drops on what the observation
+locates (the tip) and the network learns an offset from it (the action stored stays absolute; its constant,
+:class:`agent.baselines.RelativeConstantPolicy`, is a baseline of its own).
+
 This module imports jax; :func:`agent.learners.algo_class` users ask for it only with pairs configured.
 """
 
@@ -25,7 +30,9 @@ from typing import Any
 
 import flax.linen as nn
 import jax.numpy as jnp
-from sbx.common.policies import ContinuousCritic, VectorCritic
+import tensorflow_probability.substrates.jax as tfp
+from sbx.common.distributions import TanhTransformedDistribution
+from sbx.common.policies import ContinuousCritic, Flatten, SquashedGaussianActor, VectorCritic
 
 Pairs = tuple[tuple[int, int], ...]
 
@@ -68,3 +75,34 @@ class RelativeVectorCritic(VectorCritic):
 def policy_kwargs(pairs: Sequence[Sequence[int]]) -> dict[str, Any]:
     """What sbx's ``SACPolicy`` takes for the critic above (a ``partial``: saved and loaded with the model)."""
     return {"vector_critic_class": partial(RelativeVectorCritic, pairs=tuple((int(o), int(a)) for o, a in pairs))}
+
+
+#: the anchor's largest magnitude before tanh's inverse (agent.goal_anchor's)
+ANCHOR_CLIP = 0.95
+
+
+class AnchoredSquashedGaussianActor(SquashedGaussianActor):
+    """sbx's squashed Gaussian actor with the pre-tanh mean of action ``a_k`` offset by ``atanh(clip(obs[o_k]))``
+    for ``pairs`` ``((o, a), ...)`` (one pair per action value): an aim relative to what the observation locates."""
+
+    pairs: Pairs = ()
+
+    @nn.compact
+    def __call__(self, x: jnp.ndarray) -> Any:
+        obs = Flatten()(x)
+        h = obs
+        for n_units in self.net_arch:
+            h = self.activation_fn(nn.Dense(n_units)(h))
+        mean = nn.Dense(self.action_dim)(h)
+        log_std = jnp.clip(nn.Dense(self.action_dim)(h), self.log_std_min, self.log_std_max)
+        if self.pairs:
+            o = jnp.asarray([p[0] for p in self.pairs])
+            a = jnp.asarray([p[1] for p in self.pairs])
+            mean = mean.at[..., a].add(jnp.arctanh(jnp.clip(obs[..., o], -ANCHOR_CLIP, ANCHOR_CLIP)))
+        return TanhTransformedDistribution(tfp.distributions.MultivariateNormalDiag(loc=mean,
+                                                                                    scale_diag=jnp.exp(log_std)))
+
+
+def actor_policy_kwargs(pairs: Sequence[Sequence[int]]) -> dict[str, Any]:
+    """What sbx's ``SACPolicy`` takes for the anchored actor (a ``partial``: saved and loaded with the model)."""
+    return {"actor_class": partial(AnchoredSquashedGaussianActor, pairs=tuple((int(o), int(a)) for o, a in pairs))}

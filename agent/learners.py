@@ -69,17 +69,27 @@ def check_goal_features(backend: str, algo: str, env_id: str) -> None:
 
 
 def check_critic_pairs(backend: str, algo: str, pairs: list[list[int]], obs_dim: int | None = None,
-                       act_dim: int | None = None) -> None:
+                       act_dim: int | None = None, what: str = "critic") -> None:
     """Raise ``ValueError`` unless ``pairs`` is empty, or sbx's SAC with indices inside the spaces given."""
     if not pairs:
         return
     if (backend, algo) != ("sbx", "sac"):
-        raise ValueError(f"expected backend sbx and algo sac with a relative critic (built on sbx's SAC critic), "
+        raise ValueError(f"expected backend sbx and algo sac with a relative {what} (built on sbx's SAC {what}), "
                          f"got backend {backend!r} and algo {algo!r}")
     for o, a in pairs:
         if o < 0 or a < 0 or (obs_dim is not None and o >= obs_dim) or (act_dim is not None and a >= act_dim):
             raise ValueError(f"expected observation indices in [0, {obs_dim}) and action indices in [0, {act_dim}) "
-                             f"for the relative critic, got the pair {o}:{a}")
+                             f"for the relative {what}, got the pair {o}:{a}")
+
+
+def check_actor_pairs(backend: str, algo: str, pairs: list[list[int]], obs_dim: int | None = None,
+                      act_dim: int | None = None) -> None:
+    """:func:`check_critic_pairs`, and at most one pair per action value (an actor's mean has one anchor)."""
+    check_critic_pairs(backend, algo, pairs, obs_dim, act_dim, what="actor")
+    acts = [a for _, a in pairs]
+    if len(set(acts)) != len(acts):
+        raise ValueError(f"expected one observation value per action value for the relative actor, got the pairs "
+                         f"{', '.join(f'{o}:{a}' for o, a in pairs)}")
 
 
 def algo_class(backend: str, algo: str, mean_reg: float = 0.0) -> Any:

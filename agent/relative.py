@@ -32,41 +32,42 @@ def groups(pairs: list[list[int]]) -> list[list[int]]:
     return out
 
 
-def critic_pairs(spec: str, env_id: str, env_kwargs: Mapping[str, Any]) -> list[list[int]]:
+def critic_pairs(spec: str, env_id: str, env_kwargs: Mapping[str, Any], flag: str = "--critic-relative"
+                 ) -> list[list[int]]:
     """The pairs of ``spec``: one of :data:`NAMES` for the env, or ``OBS:ACT[,OBS:ACT...]``; ``ValueError`` naming
-    what was expected."""
+    what was expected (and ``flag``, the option that gave it: ``--critic-relative`` or ``--actor-relative``)."""
     if spec == "tip":
-        return _tip(env_id, env_kwargs)
+        return _tip(env_id, env_kwargs, flag)
     if spec == "objects":
-        return _objects(env_id, env_kwargs)
+        return _objects(env_id, env_kwargs, flag)
     pairs = []
     for item in spec.split(","):
         o, sep, a = item.partition(":")
         if not (sep and o.strip().isdigit() and a.strip().isdigit()):
-            raise ValueError(f"expected --critic-relative to be one of {', '.join(NAMES)} or OBS:ACT pairs of "
+            raise ValueError(f"expected {flag} to be one of {', '.join(NAMES)} or OBS:ACT pairs of "
                              f"indices (e.g. 144:0,145:1), got {spec!r}")
         pairs.append([int(o), int(a)])
     return pairs
 
 
-def _tip(env_id: str, env_kwargs: Mapping[str, Any]) -> list[list[int]]:
+def _tip(env_id: str, env_kwargs: Mapping[str, Any], flag: str) -> list[list[int]]:
     observe = env_kwargs.get("observe")
     if cases.case_of(env_id) is not cases.CASE_A or observe != "heights+tip":
-        raise ValueError(f"expected case a with --observe heights+tip for --critic-relative tip (its values locate "
+        raise ValueError(f"expected case a with --observe heights+tip for {flag} tip (its values locate "
                          f"the tip), got {env_id} with --observe {observe or 'the default'}")
     n = scene_api.GRID[0] * scene_api.GRID[1]
     assert block_stacking.TIP_VALUES >= 2  # x, y first (BlockStackingEnv._observe)
     return [[n, 0], [n + 1, 1]]
 
 
-def _objects(env_id: str, env_kwargs: Mapping[str, Any]) -> list[list[int]]:
+def _objects(env_id: str, env_kwargs: Mapping[str, Any], flag: str) -> list[list[int]]:
     observe = str(env_kwargs.get("observe") or "")
     cfg = dict(env_kwargs.get("config") or {})
     aim = env_kwargs.get("aim", "field")
     if cases.case_of(env_id) is not cases.CASE_B or not observe.startswith("encoded+objects") or aim != "field" \
             or cfg.get("action_mode") != "pose":
         raise ValueError(f"expected case b with --observe encoded+objects and the pose action over the field (--action "
-                         f"pose or structure, no --aim block) for --critic-relative objects, got {env_id} with "
+                         f"pose or structure, no --aim block) for {flag} objects, got {env_id} with "
                          f"--observe {observe or 'the default'}, aim {aim}, action mode "
                          f"{cfg.get('action_mode', 'joints')}")
     cfg.setdefault("encoder", "cp4")

@@ -84,6 +84,9 @@ class ReproduceConfig:
     sac_mean_reg: float = 0.0
     #: SAC's (sbx) critic given action - observation for these index pairs (TrainConfig.sac_critic_relative)
     sac_critic_relative: list[list[int]] = field(default_factory=list)
+    #: SAC's (sbx) actor anchored on the observation at these index pairs (TrainConfig.sac_actor_relative); the
+    #: baselines then gain the best constant in its frame (``best_constant_relative/``)
+    sac_actor_relative: list[list[int]] = field(default_factory=list)
     #: episodes on the validation seeds at every evaluation, for checkpoint selection (0: none)
     select_episodes: int = 0
     #: Adam's learning rate of every network (None: the case's, 3e-4)
@@ -264,6 +267,7 @@ def train_one(cfg: ReproduceConfig, algo: str, seed: int) -> str:
                      sac_target_entropy_per_dim=cfg.sac_target_entropy_per_dim,
                      sac_mean_reg=cfg.sac_mean_reg if algo == "sac" else 0.0,
                      sac_critic_relative=cfg.sac_critic_relative if algo == "sac" else [],
+                     sac_actor_relative=cfg.sac_actor_relative if algo == "sac" else [],
                      sac_gradient_steps_per_action=cfg.sac_gradient_steps_per_action)
     if start < cfg.plays:
         if start == 0 and (0 not in done or (cfg.select_episodes > 0 and 0 not in read_evals(rd / "select.csv"))):
@@ -316,7 +320,8 @@ def state_baselines(cfg: ReproduceConfig) -> None:
     """The references that need the env: the case's scripted oracle, which reads the true state
     (``oracle/evals.csv``; none where the action or the observation does not let it, :func:`agent.baselines.
     oracle_for`), and with ``best_constant`` the constant action the cross-entropy method finds on training seeds
-    (``best_constant/evals.csv``, its action in ``best_constant/action.json``). Skipped when there."""
+    (``best_constant/evals.csv``, its action in ``best_constant/action.json``), and with ``sac_actor_relative`` as
+    well the best constant in that actor's frame (``best_constant_relative/``). Skipped when there."""
     import gymnasium as gym
 
     import agent.envs  # noqa: F401  (registration)
@@ -337,6 +342,20 @@ def state_baselines(cfg: ReproduceConfig) -> None:
                 {"action": found.action.tolist(), "training_score": found.score, "history": found.history,
                  "searched_on_seeds": [0, 1], "by": cfg.case.score}))
             evaluate_at(ConstantPolicy(found.action), 0, out / "best_constant" / "evals.csv", cfg,
+                        episodes=cfg.eval_episodes)
+        rel = out / "best_constant_relative"
+        if cfg.best_constant and cfg.sac_actor_relative and not (rel / "evals.csv").exists():
+            from agent.baselines import RelativeConstantPolicy
+
+            pairs = cfg.sac_actor_relative
+            size = int(np.prod(env.action_space.shape or (0,)))
+            found = best_constant(env, cfg.case, list(range(2)), cfg.case.score, size=size, iterations=4,
+                                  population=10, policy_of=lambda a: RelativeConstantPolicy(a, pairs))
+            rel.mkdir(parents=True, exist_ok=True)
+            (rel / "action.json").write_text(json.dumps(
+                {"action": found.action.tolist(), "pairs": pairs, "training_score": found.score,
+                 "history": found.history, "searched_on_seeds": [0, 1], "by": cfg.case.score}))
+            evaluate_at(AsModel(RelativeConstantPolicy(found.action, pairs)), 0, rel / "evals.csv", cfg,
                         episodes=cfg.eval_episodes)
     finally:
         env.close()

@@ -40,6 +40,7 @@ SELECT_SEED = 200_000
 #: the baselines beside the runs (their folders) and their labels in the report
 BASELINES = {"random": "random", "constant": "constant middle action",
              "best_constant": "best constant action (searched on training seeds)",
+             "best_constant_relative": "best constant in the relative actor's frame (searched on training seeds)",
              "oracle": "scripted oracle (reads the true state)"}
 
 
@@ -118,7 +119,8 @@ def _summarise(episodes: list[dict[str, float]], case: Case) -> dict[str, float]
 def write_report(cfg: Plan) -> dict[str, Any]:
     out, case = Path(cfg.out), cfg.case
     report: dict[str, Any] = {"config": without_secrets(asdict(cfg)), "case": case.name, "score": case.score,
-                              "algos": {}, "random": None, "constant": None, "best_constant": None, "oracle": None}
+                              "algos": {}, "random": None, "constant": None, "best_constant": None,
+                              "best_constant_relative": None, "oracle": None}
     for name in BASELINES:
         rows = read_evals(out / name / "evals.csv").get(0)
         if rows:

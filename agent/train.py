@@ -117,6 +117,9 @@ class TrainConfig:
     #: SAC (sbx): the critic also given ``action[a] - obs[o]`` and its norm for these ``[o, a]`` index pairs
     #: (agent.critic_features; ``[]``: the plain critic), e.g. the drop's x, y against the observed tip's
     sac_critic_relative: list[list[int]] = field(default_factory=list)
+    #: SAC (sbx): the actor's pre-tanh mean of action ``a`` offset by ``atanh(obs[o])`` for these ``[o, a]`` pairs
+    #: (agent.critic_features; ``[]``: the plain actor), e.g. the drop aimed relative to the observed tip
+    sac_actor_relative: list[list[int]] = field(default_factory=list)
     td3_action_noise: float = 0.1
     td3_policy_delay: int = 2
     td3_target_policy_noise: float = 0.2
@@ -222,6 +225,15 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
         from agent.critic_features import policy_kwargs
 
         common["policy_kwargs"].update(policy_kwargs(cfg.sac_critic_relative))
+    if cfg.sac_actor_relative:
+        if not isinstance(venv.observation_space, gym_spaces.Box):
+            raise ValueError(f"expected a flat (Box) observation for the relative actor, got "
+                             f"{type(venv.observation_space).__name__} ({cfg.env_id})")
+        learners.check_actor_pairs(cfg.backend, cfg.algo, cfg.sac_actor_relative,
+                                   int(np.prod(venv.observation_space.shape)), int(np.prod(venv.action_space.shape)))
+        from agent.critic_features import actor_policy_kwargs
+
+        common["policy_kwargs"].update(actor_policy_kwargs(cfg.sac_actor_relative))
     policy: Any = "MlpPolicy"
     if isinstance(venv.observation_space, gym_spaces.Dict):  # a goal env: observation and goals side by side
         policy = "MultiInputPolicy"

@@ -164,6 +164,31 @@ def add_critic_relative(p: argparse.ArgumentParser) -> None:
                    "tallest (default: none, the plain critic)")
 
 
+def add_actor_relative(p: argparse.ArgumentParser) -> None:
+    """``--actor-relative`` (train and reproduce): SAC's (sbx) actor aiming relative to what the state locates."""
+    p.add_argument("--actor-relative", default=None, metavar="tip|OBS:ACT,...",
+                   help="SAC with --backend sbx: offset the actor's pre-tanh mean of action ACT by atanh(obs[OBS]), "
+                   "so that it aims relative to what the observation locates and a zero output drops there; 'tip' "
+                   "(case A with --observe heights+tip): the drop's x, y from the tallest stack's top (reproduce "
+                   "--best-constant then also searches the best constant in that frame) (default: none)")
+
+
+def actor_relative(args: argparse.Namespace, backend: str, algo: str, env_id: str,
+                   kwargs: dict[str, Any]) -> list[list[int]]:
+    """The ``[[obs, act], ...]`` pairs of ``--actor-relative`` (``[]`` without it), checked: ``UsageError``."""
+    from agent import learners
+    from agent.relative import critic_pairs
+
+    if not getattr(args, "actor_relative", None):
+        return []
+    try:
+        pairs = critic_pairs(args.actor_relative, env_id, kwargs, flag="--actor-relative")
+        learners.check_actor_pairs(backend, algo, pairs)
+    except ValueError as exc:
+        raise UsageError(f"deepbuilder {args.cmd}: {exc}") from None
+    return pairs
+
+
 def critic_relative(args: argparse.Namespace, backend: str, algo: str, env_id: str,
                     kwargs: dict[str, Any]) -> list[list[int]]:
     """The ``[[obs, act], ...]`` pairs of ``--critic-relative`` (``[]`` without it), checked: ``UsageError``."""

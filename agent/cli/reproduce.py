@@ -12,6 +12,8 @@ from agent.cli.common import (
     LOCAL_ENV,
     Formatter,
     UsageError,
+    actor_relative,
+    add_actor_relative,
     add_critic_relative,
     add_mean_reg,
     add_target_entropy,
@@ -47,6 +49,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise UsageError(f"deepbuilder reproduce: {exc}") from None
     pairs = critic_relative(args, args.backend, "sac", args.env, env_kwargs(args)) if "sac" in args.algos else []
+    actor_pairs = actor_relative(args, args.backend, "sac", args.env, env_kwargs(args)) if "sac" in args.algos else []
     cfg = ReproduceConfig(
         out=args.out or f"runs/reproduce-{args.case}", seeds=args.seeds, first_seed=args.first_seed,
         algos=list(args.algos), backend=args.backend, plays=args.plays,
@@ -61,6 +64,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         sac_target_entropy_per_dim=args.target_entropy,
         sac_mean_reg=mean_reg,
         sac_critic_relative=pairs,
+        sac_actor_relative=actor_pairs,
         select_episodes=args.select_episodes,
         best_constant=args.best_constant,
         learning_rate=args.lr,
@@ -131,6 +135,7 @@ def add_parser(sub: Any) -> None:
     add_target_entropy(r)
     add_mean_reg(r)
     add_critic_relative(r)
+    add_actor_relative(r)
     r.add_argument("--select-episodes", type=int, default=0,
                    help="checkpoint selection: at every evaluation also this many episodes on validation seeds; "
                    "best.json names the model best on them (kept in snapshots/), and the report adds its held-out "

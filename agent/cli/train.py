@@ -12,6 +12,8 @@ from agent.cli.cluster import add_train_cluster_args, cluster_config, join_clust
 from agent.cli.common import (
     Formatter,
     UsageError,
+    actor_relative,
+    add_actor_relative,
     add_critic_relative,
     add_mean_reg,
     add_target_entropy,
@@ -63,6 +65,10 @@ def cmd_train(args: argparse.Namespace) -> int:
         if args.goal_lack_map and not cfg.goal_lack_map:
             raise SystemExit(f"expected no --goal-lack-map to resume {run_dir} (trained without it): a resumed run "
                              f"keeps run.json's settings")
+        if args.actor_relative and actor_relative(args, cfg.backend, cfg.algo, cfg.env_id,
+                                                  cfg.env_kwargs) != cfg.sac_actor_relative:
+            raise SystemExit(f"expected --actor-relative to give {cfg.sac_actor_relative} (or none) to resume "
+                             f"{run_dir}: a resumed run keeps run.json's settings, got {args.actor_relative}")
         if args.goal_anchor and not cfg.goal_anchor:
             raise SystemExit(f"expected no --goal-anchor to resume {run_dir} (trained without it): a resumed run "
                              f"keeps run.json's settings")
@@ -100,6 +106,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise UsageError(f"deepbuilder train: {exc}") from None
         check_buffer(args)
         pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))
+        actor_pairs = actor_relative(args, backend, algo, args.env, env_kwargs(args))
         kwargs = goal_kwargs(args, env_kwargs(args) if args.cluster else reachable(env_kwargs(args)))
         cfg = TrainConfig(
             algo=cast(Algo, algo),
@@ -131,6 +138,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             sac_target_entropy_per_dim=args.target_entropy,
             sac_mean_reg=args.mean_reg or 0.0,
             sac_critic_relative=pairs,
+            sac_actor_relative=actor_pairs,
             device=args.device,
             progress_bar=not args.no_progress,
         )
@@ -302,6 +310,7 @@ def add_parser(sub: Any) -> None:
     add_target_entropy(t)
     add_mean_reg(t)
     add_critic_relative(t)
+    add_actor_relative(t)
     t.add_argument("--device", default="cpu", help="torch device of the sb3 backend")
     t.add_argument("--her", action="store_true", help="Hindsight Experience Replay (SB3's HerReplayBuffer, future "
                    "goals, 4 per transition) on a goal env (--env deepbuilder/PrintingGoal-v0, "

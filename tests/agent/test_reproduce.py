@@ -349,3 +349,23 @@ def test_the_snapshots_kept_are_the_best_and_the_best_up_to_the_checkpoint(tmp_p
     assert sorted(p.name for p in (tmp_path / "snapshots").iterdir()) == ["play_25.zip", "play_75.zip"]
     (tmp_path / "checkpoint" / "state.json").write_text(json.dumps({"plays": 100}))
     assert prune_snapshots(tmp_path, curve) == [75]
+
+
+def test_an_anchored_actors_plan_searches_the_best_constant_of_its_frame(tmp_path: Path) -> None:
+    """With ``sac_actor_relative`` and ``best_constant`` the baselines gain the best constant in that actor's frame
+    (its drop an offset from the observed tip), searched on training seeds and reported beside the absolute one."""
+    from agent.reproduce import state_baselines
+    from agent.reproduce_report import write_report
+
+    kwargs = {"observe": "heights+tip", "max_drops": 2,
+              "config": {"action_mode": "pose", "pose_height": "structure"}}
+    cfg = ReproduceConfig(out=str(tmp_path), seeds=1, algos=["sac"], plays=1, eval_episodes=1, random_episodes=1,
+                          jobs=1, env_id="deepbuilder/BlockStackingLocal-v0", env_kwargs=kwargs, best_constant=True,
+                          backend="sbx", sac_actor_relative=[[144, 0], [145, 1]])
+    state_baselines(cfg)
+    found = json.loads((tmp_path / "best_constant_relative" / "action.json").read_text())
+    assert found["pairs"] == [[144, 0], [145, 1]] and len(found["action"]) == 6
+    rows = read_evals(tmp_path / "best_constant_relative" / "evals.csv")[0]
+    assert [r["seed"] for r in rows] == [EVAL_SEED]
+    report = write_report(cfg)
+    assert report["best_constant_relative"]["episodes"] == 1 and report["best_constant"] is not None

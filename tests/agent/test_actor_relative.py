@@ -1,0 +1,102 @@
+"""SAC's actor aiming relative to the state (``--actor-relative``, :class:`agent.critic_features.
+AnchoredSquashedGaussianActor`): with its mean head zeroed it aims exactly at what the observation locates, as the
+constant of its frame (:class:`agent.baselines.RelativeConstantPolicy`) does; an untrained one aims near the target
+where the plain actor does not; real sbx training keeps the aim and saves and loads the actor; the CLI's one-line
+errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import flax
+import jax
+import numpy as np
+import pytest
+
+from agent import learners
+from agent.baselines import RelativeConstantPolicy
+from agent.cli import main
+from tests.agent.test_critic_features import AimEnv
+
+PAIRS = [[20, 0], [21, 1]]
+
+
+def _model(relative: bool, steps: int = 0, critic: bool = False) -> Any:
+    from agent.critic_features import actor_policy_kwargs, policy_kwargs
+
+    kwargs: dict[str, Any] = {"net_arch": [64, 64], **(actor_policy_kwargs(PAIRS) if relative else {}),
+                              **(policy_kwargs(PAIRS) if critic else {})}
+    model = learners.algo_class("sbx", "sac")("MlpPolicy", AimEnv(), learning_starts=100, seed=0, verbose=0,
+                                              ent_coef=0.01, batch_size=64, learning_rate=1e-3, policy_kwargs=kwargs)
+    if steps:
+        model.learn(steps)
+    return model
+
+
+def _aim_errors(policy: Any) -> np.ndarray:
+    env, errors = AimEnv(), []
+    for s in range(50):
+        obs, _ = env.reset(seed=1000 + s)
+        errors.append(float(np.linalg.norm(policy(obs) - obs[20:])))
+    return np.asarray(errors)
+
+
+def _mean(model: Any) -> Any:
+    return lambda obs: model.predict(obs, deterministic=True)[0]
+
+
+def test_a_zero_output_aims_at_the_anchor_as_the_constant_of_its_frame_does() -> None:
+    model = _model(True)
+    params = flax.core.unfreeze(model.policy.actor_state.params)
+    head = params["params"]["Dense_2"]  # two hidden layers, then the mean
+    head["kernel"], head["bias"] = np.zeros_like(head["kernel"]), np.zeros_like(head["bias"])
+    model.policy.actor_state = model.policy.actor_state.replace(params=flax.core.freeze(params))
+    assert _aim_errors(_mean(model)).max() < 1e-4  # AimEnv's targets lie within +-0.8, inside the anchor's clip
+    constant = RelativeConstantPolicy(np.zeros(2), PAIRS)
+    env = AimEnv()
+    for s in range(5):
+        obs, _ = env.reset(seed=s)
+        assert np.allclose(constant.act(obs), _mean(model)(obs), atol=1e-4)
+    shifted = RelativeConstantPolicy(np.array([0.3, 0.0]), PAIRS).act(obs)
+    assert shifted[0] > obs[20] and np.isclose(shifted[1], obs[21], atol=1e-6)
+
+
+def test_an_anchored_actor_aims_near_the_target_before_and_after_training(tmp_path: Path) -> None:
+    plain, anchored = _aim_errors(_mean(_model(False))), _aim_errors(_mean(_model(True)))
+    assert np.median(anchored) < 0.5 * np.median(plain), (np.median(anchored), np.median(plain))
+    model = _model(True, steps=1500, critic=True)  # the critic relative too: a plain one drifts it off (0.4)
+    trained = _aim_errors(_mean(model))
+    assert np.median(trained) < 0.1, np.median(trained)
+    model.save(tmp_path / "m.zip")
+    loaded = learners.algo_class("sbx", "sac").load(tmp_path / "m.zip")
+    assert np.allclose(_aim_errors(_mean(loaded)), trained, atol=1e-5)
+    env = AimEnv()
+    obs, _ = env.reset(seed=1)
+    assert not np.allclose(jax.device_get(loaded.predict(obs, deterministic=True)[0]), 0.0)
+
+
+def test_one_anchor_per_action_value() -> None:
+    with pytest.raises(ValueError, match="one observation value per action value"):
+        learners.check_actor_pairs("sbx", "sac", [[20, 0], [22, 0]])
+    with pytest.raises(ValueError, match="backend sbx and algo sac with a relative actor"):
+        learners.check_actor_pairs("sb3", "sac", PAIRS)
+    learners.check_actor_pairs("sbx", "sac", PAIRS, 22, 2)
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["--actor-relative", "tip", "--backend", "sbx"], "deepbuilder train: expected case a with --observe heights+tip "
+                                                      "for --actor-relative tip"),
+    (["--actor-relative", "tip", "--observe", "heights+tip"], "deepbuilder train: expected backend sbx and algo sac "
+                                                              "with a relative actor"),
+    (["--actor-relative", "144:0,145:0", "--backend", "sbx"], "deepbuilder train: expected one observation value "
+                                                             "per action value"),
+])
+def test_the_cli_refuses_a_bad_relative_actor_in_one_line(argv: list[str], expected: str, tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--local", "--plays", "1", "--run-dir", str(tmp_path / "r"), "--no-progress", *argv])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(expected) and len(err.splitlines()) == 1, err
+    assert not (tmp_path / "r").exists()
