@@ -216,24 +216,7 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
     cls = _algo_class(cfg)
     if cfg.demo_bc:
         common["demo_bc"] = cfg.demo_bc
-    if cfg.sac_critic_relative:
-        if not isinstance(venv.observation_space, gym_spaces.Box):
-            raise ValueError(f"expected a flat (Box) observation for the relative critic, got "
-                             f"{type(venv.observation_space).__name__} ({cfg.env_id})")
-        learners.check_critic_pairs(cfg.backend, cfg.algo, cfg.sac_critic_relative,
-                                    int(np.prod(venv.observation_space.shape)), int(np.prod(venv.action_space.shape)))
-        from agent.critic_features import policy_kwargs
-
-        common["policy_kwargs"].update(policy_kwargs(cfg.sac_critic_relative))
-    if cfg.sac_actor_relative:
-        if not isinstance(venv.observation_space, gym_spaces.Box):
-            raise ValueError(f"expected a flat (Box) observation for the relative actor, got "
-                             f"{type(venv.observation_space).__name__} ({cfg.env_id})")
-        learners.check_actor_pairs(cfg.backend, cfg.algo, cfg.sac_actor_relative,
-                                   int(np.prod(venv.observation_space.shape)), int(np.prod(venv.action_space.shape)))
-        from agent.critic_features import actor_policy_kwargs
-
-        common["policy_kwargs"].update(actor_policy_kwargs(cfg.sac_actor_relative))
+    common["policy_kwargs"].update(_relative_kwargs(cfg, venv))
     policy: Any = "MlpPolicy"
     if isinstance(venv.observation_space, gym_spaces.Dict):  # a goal env: observation and goals side by side
         policy = "MultiInputPolicy"
@@ -277,6 +260,26 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
     del common["tau"]
     return cls(policy, venv, ent_coef=_ent_coef(cfg.sac_ent_coef), policy_delay=cfg.crossq_policy_delay,
                **common)
+
+
+def _relative_kwargs(cfg: TrainConfig, venv: Any) -> dict[str, Any]:
+    """The ``policy_kwargs`` of the relative critic and actor (sbx SAC, :mod:`agent.critic_features`) that ``cfg``
+    asks for, their pairs checked against the env's spaces (a ValueError)."""
+    out: dict[str, Any] = {}
+    for what, pairs in (("critic", cfg.sac_critic_relative), ("actor", cfg.sac_actor_relative)):
+        if not pairs:
+            continue
+        if not isinstance(venv.observation_space, gym_spaces.Box):
+            raise ValueError(f"expected a flat (Box) observation for the relative {what}, got "
+                             f"{type(venv.observation_space).__name__} ({cfg.env_id})")
+        check = learners.check_critic_pairs if what == "critic" else learners.check_actor_pairs
+        check(cfg.backend, cfg.algo, pairs, int(np.prod(venv.observation_space.shape)),
+              int(np.prod(venv.action_space.shape)))
+        from agent import critic_features
+
+        out.update(critic_features.policy_kwargs(pairs) if what == "critic" else
+                   critic_features.actor_policy_kwargs(pairs))
+    return out
 
 
 def _algo_class(cfg: TrainConfig) -> Any:

@@ -6,6 +6,7 @@ errors."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -100,3 +101,25 @@ def test_the_cli_refuses_a_bad_relative_actor_in_one_line(argv: list[str], expec
     err = capsys.readouterr().err.strip()
     assert err.startswith(expected) and len(err.splitlines()) == 1, err
     assert not (tmp_path / "r").exists()
+
+
+def test_a_case_a_run_trains_with_both_relative_and_keeps_them_on_resume(tmp_path: Path,
+                                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    from agent.critic_features import AnchoredSquashedGaussianActor, RelativeVectorCritic
+    from agent.evaluate import load_policy
+
+    run = tmp_path / "r"
+    argv = ["train", "--local", "--backend", "sbx", "--action", "structure", "--observe", "heights+tip",
+            "--play-length", "3", "--plays", "2", "--learning-starts", "4", "--batch-size", "8", "--no-progress",
+            "--critic-relative", "tip", "--actor-relative", "tip", "--run-dir", str(run)]
+    assert main(argv) == 0
+    cfg = json.loads((run / "run.json").read_text())
+    assert cfg["sac_actor_relative"] == [[144, 0], [145, 1]] == cfg["sac_critic_relative"]
+    model = load_policy(run)
+    assert isinstance(model.policy.actor, AnchoredSquashedGaussianActor) and model.policy.actor.pairs
+    assert isinstance(model.policy.qf, RelativeVectorCritic)
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--resume", "--run-dir", str(run), "--actor-relative", "144:0", "--plays", "3"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "expected --actor-relative to give [[144, 0], [145, 1]]" in err, err
+    assert main(["train", "--resume", "--run-dir", str(run), "--plays", "3", "--no-progress"]) == 0
