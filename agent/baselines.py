@@ -98,11 +98,16 @@ class ConstantPolicy(_Stateless):
         return self.action.copy()
 
 
+#: an anchored frame's largest |anchor| in action units before tanh's inverse (atanh(0.95) = 1.83): the goal's frame
+#: (agent.goal_anchor) and the relative actor's (agent.critic_features)
+ANCHOR_CLIP = 0.95
+
+
 class RelativeConstantPolicy(ConstantPolicy):
     """A constant action in the frame of an actor anchored on the observation (``--actor-relative``,
     :class:`agent.critic_features.AnchoredSquashedGaussianActor`): action value ``a_k`` is
-    ``tanh(atanh(clip(obs[o_k], +-0.95)) + atanh(action[a_k]))`` for each pair ``(o_k, a_k)``, the rest fixed; a zero
-    value drops on what the observation locates (the tip)."""
+    ``tanh(atanh(clip(obs[o_k], +-ANCHOR_CLIP)) + atanh(action[a_k]))`` for each pair ``(o_k, a_k)``, the rest
+    fixed; a zero value drops on what the observation locates (the tip)."""
 
     name = "constant in the actor's frame"
 
@@ -114,7 +119,7 @@ class RelativeConstantPolicy(ConstantPolicy):
         out = self.action.astype(np.float64)
         flat = np.asarray(obs, dtype=np.float64).reshape(-1)
         for o, a in self.pairs:
-            anchor = np.arctanh(np.clip(flat[o], -0.95, 0.95))
+            anchor = np.arctanh(np.clip(flat[o], -ANCHOR_CLIP, ANCHOR_CLIP))
             out[a] = np.tanh(anchor + np.arctanh(np.clip(out[a], -0.999, 0.999)))
         return out.astype(np.float32)
 

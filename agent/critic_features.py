@@ -34,6 +34,8 @@ import tensorflow_probability.substrates.jax as tfp
 from sbx.common.distributions import TanhTransformedDistribution
 from sbx.common.policies import ContinuousCritic, Flatten, SquashedGaussianActor, VectorCritic
 
+from agent.baselines import ANCHOR_CLIP
+
 Pairs = tuple[tuple[int, int], ...]
 
 
@@ -76,9 +78,6 @@ def policy_kwargs(pairs: Sequence[Sequence[int]]) -> dict[str, Any]:
     """What sbx's ``SACPolicy`` takes for the critic above (a ``partial``: saved and loaded with the model)."""
     return {"vector_critic_class": partial(RelativeVectorCritic, pairs=tuple((int(o), int(a)) for o, a in pairs))}
 
-
-#: the anchor's largest magnitude before tanh's inverse (agent.goal_anchor's)
-ANCHOR_CLIP = 0.95
 
 
 class AnchoredSquashedGaussianActor(SquashedGaussianActor):

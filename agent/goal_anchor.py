@@ -25,10 +25,9 @@ from typing import Any
 
 import numpy as np
 
-from agent.baselines import ConstantPolicy
+from agent.baselines import ANCHOR_CLIP, ConstantPolicy
 
-#: the anchor's largest |x|, |y| in field units before tanh's inverse (atanh(0.95) = 1.83)
-ANCHOR_CLIP = 0.95
+__all__ = ["ANCHOR_CLIP", "AnchoredConstantPolicy", "anchored", "lack_centroid"]
 
 
 def lack_centroid(obs: Mapping[str, Any], cells: np.ndarray) -> np.ndarray:
