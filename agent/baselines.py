@@ -103,6 +103,13 @@ class ConstantPolicy(_Stateless):
 ANCHOR_CLIP = 0.95
 
 
+def shifted(values: np.ndarray, anchors: np.ndarray) -> np.ndarray:
+    """``values`` (action units, ``(n,)``) read in a frame anchored at ``anchors`` ``(n,)``: ``tanh(atanh(clip(anchors,
+    +-ANCHOR_CLIP)) + atanh(values))``, as an anchored actor's squashed mean (0 gives the anchor)."""
+    c = np.clip(np.asarray(anchors, dtype=np.float64), -ANCHOR_CLIP, ANCHOR_CLIP)
+    return np.tanh(np.arctanh(c) + np.arctanh(np.clip(np.asarray(values, dtype=np.float64), -0.999, 0.999)))
+
+
 class RelativeConstantPolicy(ConstantPolicy):
     """A constant action in the frame of an actor anchored on the observation (``--actor-relative``,
     :class:`agent.critic_features.AnchoredSquashedGaussianActor`): action value ``a_k`` is
@@ -118,9 +125,8 @@ class RelativeConstantPolicy(ConstantPolicy):
     def act(self, obs: np.ndarray) -> np.ndarray:
         out = self.action.astype(np.float64)
         flat = np.asarray(obs, dtype=np.float64).reshape(-1)
-        for o, a in self.pairs:
-            anchor = np.arctanh(np.clip(flat[o], -ANCHOR_CLIP, ANCHOR_CLIP))
-            out[a] = np.tanh(anchor + np.arctanh(np.clip(out[a], -0.999, 0.999)))
+        o, a = [p[0] for p in self.pairs], [p[1] for p in self.pairs]
+        out[a] = shifted(out[a], flat[o])
         return out.astype(np.float32)
 
 

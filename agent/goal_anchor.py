@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from agent.baselines import ANCHOR_CLIP, ConstantPolicy
+from agent.baselines import ANCHOR_CLIP, ConstantPolicy, shifted
 
 __all__ = ["ANCHOR_CLIP", "AnchoredConstantPolicy", "anchored", "lack_centroid"]
 
@@ -45,8 +45,7 @@ def anchored(a: np.ndarray, centroid: np.ndarray) -> np.ndarray:
     """The absolute action of ``a`` ``(n,)`` in the goal's frame: x, y ``tanh(atanh(clip(c)) + atanh(a_xy))``, the
     rest as they are (a zero x, y prints at ``centroid``)."""
     out = np.array(a, dtype=np.float64)
-    c = np.clip(centroid, -ANCHOR_CLIP, ANCHOR_CLIP)
-    out[:2] = np.tanh(np.arctanh(c) + np.arctanh(np.clip(out[:2], -0.999, 0.999)))
+    out[:2] = shifted(out[:2], centroid)
     return out.astype(np.float32)
 
 

@@ -325,7 +325,8 @@ def state_baselines(cfg: ReproduceConfig) -> None:
     import gymnasium as gym
 
     import agent.envs  # noqa: F401  (registration)
-    from agent.baselines import AsModel, best_constant, oracle_for
+    from agent.baselines import AsModel, RelativeConstantPolicy, best_constant, oracle_for
+    from agent.baselines import ConstantPolicy as BaselineConstant
 
     out = Path(cfg.out)
     env = gym.make(cfg.env_id, **_env_kwargs(cfg, "baselines"))
@@ -333,29 +334,21 @@ def state_baselines(cfg: ReproduceConfig) -> None:
         oracle = oracle_for(cfg.case, env)
         if oracle is not None and not (out / "oracle" / "evals.csv").exists():
             evaluate_at(AsModel(oracle), 0, out / "oracle" / "evals.csv", cfg, episodes=cfg.eval_episodes)
-        if cfg.best_constant and not (out / "best_constant" / "evals.csv").exists():
+        pairs = cfg.sac_actor_relative
+        searches: list[tuple[str, Any, dict[str, Any]]] = [("best_constant", BaselineConstant, {})]
+        if pairs:
+            searches.append(("best_constant_relative", lambda a: RelativeConstantPolicy(a, pairs), {"pairs": pairs}))
+        for name, policy_of, extra in searches if cfg.best_constant else []:
+            if (out / name / "evals.csv").exists():
+                continue
             size = int(np.prod(env.action_space.shape or (0,)))
             found = best_constant(env, cfg.case, list(range(2)), cfg.case.score, size=size, iterations=4,
-                                  population=10)
-            (out / "best_constant").mkdir(parents=True, exist_ok=True)
-            (out / "best_constant" / "action.json").write_text(json.dumps(
-                {"action": found.action.tolist(), "training_score": found.score, "history": found.history,
+                                  population=10, policy_of=policy_of)
+            (out / name).mkdir(parents=True, exist_ok=True)
+            (out / name / "action.json").write_text(json.dumps(
+                {"action": found.action.tolist(), **extra, "training_score": found.score, "history": found.history,
                  "searched_on_seeds": [0, 1], "by": cfg.case.score}))
-            evaluate_at(ConstantPolicy(found.action), 0, out / "best_constant" / "evals.csv", cfg,
-                        episodes=cfg.eval_episodes)
-        rel = out / "best_constant_relative"
-        if cfg.best_constant and cfg.sac_actor_relative and not (rel / "evals.csv").exists():
-            from agent.baselines import RelativeConstantPolicy
-
-            pairs = cfg.sac_actor_relative
-            size = int(np.prod(env.action_space.shape or (0,)))
-            found = best_constant(env, cfg.case, list(range(2)), cfg.case.score, size=size, iterations=4,
-                                  population=10, policy_of=lambda a: RelativeConstantPolicy(a, pairs))
-            rel.mkdir(parents=True, exist_ok=True)
-            (rel / "action.json").write_text(json.dumps(
-                {"action": found.action.tolist(), "pairs": pairs, "training_score": found.score,
-                 "history": found.history, "searched_on_seeds": [0, 1], "by": cfg.case.score}))
-            evaluate_at(AsModel(RelativeConstantPolicy(found.action, pairs)), 0, rel / "evals.csv", cfg,
+            evaluate_at(AsModel(policy_of(found.action)), 0, out / name / "evals.csv", cfg,
                         episodes=cfg.eval_episodes)
     finally:
         env.close()

@@ -176,30 +176,26 @@ def add_actor_relative(p: argparse.ArgumentParser) -> None:
 def actor_relative(args: argparse.Namespace, backend: str, algo: str, env_id: str,
                    kwargs: dict[str, Any]) -> list[list[int]]:
     """The ``[[obs, act], ...]`` pairs of ``--actor-relative`` (``[]`` without it), checked: ``UsageError``."""
-    from agent import learners
-    from agent.relative import critic_pairs
-
-    if not getattr(args, "actor_relative", None):
-        return []
-    try:
-        pairs = critic_pairs(args.actor_relative, env_id, kwargs, flag="--actor-relative")
-        learners.check_actor_pairs(backend, algo, pairs)
-    except ValueError as exc:
-        raise UsageError(f"deepbuilder {args.cmd}: {exc}") from None
-    return pairs
+    return _relative_pairs(args, "actor", backend, algo, env_id, kwargs)
 
 
 def critic_relative(args: argparse.Namespace, backend: str, algo: str, env_id: str,
                     kwargs: dict[str, Any]) -> list[list[int]]:
     """The ``[[obs, act], ...]`` pairs of ``--critic-relative`` (``[]`` without it), checked: ``UsageError``."""
+    return _relative_pairs(args, "critic", backend, algo, env_id, kwargs)
+
+
+def _relative_pairs(args: argparse.Namespace, what: str, backend: str, algo: str, env_id: str,
+                    kwargs: dict[str, Any]) -> list[list[int]]:
     from agent import learners
     from agent.relative import critic_pairs
 
-    if not getattr(args, "critic_relative", None):
+    spec = getattr(args, f"{what}_relative", None)
+    if not spec:
         return []
     try:
-        pairs = critic_pairs(args.critic_relative, env_id, kwargs)
-        learners.check_critic_pairs(backend, algo, pairs)
+        pairs = critic_pairs(spec, env_id, kwargs, flag=f"--{what}-relative")
+        (learners.check_critic_pairs if what == "critic" else learners.check_actor_pairs)(backend, algo, pairs)
     except ValueError as exc:
         raise UsageError(f"deepbuilder {args.cmd}: {exc}") from None
     return pairs

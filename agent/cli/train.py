@@ -58,26 +58,20 @@ def cmd_train(args: argparse.Namespace) -> int:
             if given is not None and given != getattr(cfg, name):
                 raise SystemExit(f"expected --{flag.replace('_', '-')} {getattr(cfg, name)} (or none) to resume "
                                  f"{run_dir}: a resumed run keeps run.json's settings, got {given}")
-        if args.critic_relative and critic_relative(args, cfg.backend, cfg.algo, cfg.env_id,
-                                                    cfg.env_kwargs) != cfg.sac_critic_relative:
-            raise SystemExit(f"expected --critic-relative to give {cfg.sac_critic_relative} (or none) to resume "
-                             f"{run_dir}: a resumed run keeps run.json's settings, got {args.critic_relative}")
-        if args.goal_lack_map and not cfg.goal_lack_map:
-            raise SystemExit(f"expected no --goal-lack-map to resume {run_dir} (trained without it): a resumed run "
-                             f"keeps run.json's settings")
-        if args.actor_relative and actor_relative(args, cfg.backend, cfg.algo, cfg.env_id,
-                                                  cfg.env_kwargs) != cfg.sac_actor_relative:
-            raise SystemExit(f"expected --actor-relative to give {cfg.sac_actor_relative} (or none) to resume "
-                             f"{run_dir}: a resumed run keeps run.json's settings, got {args.actor_relative}")
-        if args.goal_anchor and not cfg.goal_anchor:
-            raise SystemExit(f"expected no --goal-anchor to resume {run_dir} (trained without it): a resumed run "
-                             f"keeps run.json's settings")
+        for what, pairs_of, kept in (("critic", critic_relative, cfg.sac_critic_relative),
+                                     ("actor", actor_relative, cfg.sac_actor_relative)):
+            given = getattr(args, f"{what}_relative")
+            if given and pairs_of(args, cfg.backend, cfg.algo, cfg.env_id, cfg.env_kwargs) != kept:
+                raise SystemExit(f"expected --{what}-relative to give {kept} (or none) to resume {run_dir}: a "
+                                 f"resumed run keeps run.json's settings, got {given}")
         if args.demo_bc is not None and args.demo_bc != cfg.demo_bc:
             raise SystemExit(f"expected --demo-bc {cfg.demo_bc} (or none) to resume {run_dir}: a resumed run keeps "
                              f"run.json's settings, got {args.demo_bc}")
-        if args.goal_features and not cfg.goal_features:
-            raise SystemExit(f"expected no --goal-features to resume {run_dir} (trained without them): a resumed run "
-                             f"keeps run.json's settings")
+        for flag, name, them in (("goal_lack_map", "goal_lack_map", "it"), ("goal_anchor", "goal_anchor", "it"),
+                                 ("goal_features", "goal_features", "them")):
+            if getattr(args, flag) and not getattr(cfg, name):
+                raise SystemExit(f"expected no --{flag.replace('_', '-')} to resume {run_dir} (trained without "
+                                 f"{them}): a resumed run keeps run.json's settings")
         if args.plays is not None:
             cfg.plays = args.plays
         cfg.progress_bar = not args.no_progress
