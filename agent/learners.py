@@ -12,7 +12,7 @@ when an sbx learner is asked for.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:  # the CLI builds its parser from this table without importing torch or jax
@@ -92,10 +92,19 @@ def check_actor_pairs(backend: str, algo: str, pairs: list[list[int]], obs_dim: 
                          f"{', '.join(f'{o}:{a}' for o, a in pairs)}")
 
 
-def algo_class(backend: str, algo: str, mean_reg: float = 0.0) -> Any:
+def check_mean_reg_offset(mean_reg: float, actor_pairs: list[list[int]]) -> None:
+    """Raise ``ValueError`` unless the offset penalty has a coefficient and an anchored actor to take it from."""
+    if not (mean_reg > 0 and actor_pairs):
+        raise ValueError(f"expected --mean-reg-offset with --mean-reg > 0 and --actor-relative (the offset is the "
+                         f"anchored actor's), got --mean-reg {mean_reg or 'none'} and "
+                         f"{'an' if actor_pairs else 'no'} --actor-relative")
+
+
+def algo_class(backend: str, algo: str, mean_reg: float = 0.0, offset_pairs: Sequence[Sequence[int]] = ()) -> Any:
     """The class of ``algo`` in ``backend``, an ``OffPolicyAlgorithm`` (its ``load`` reads a saved ``model.zip``).
 
-    ``mean_reg`` > 0: sbx's SAC with the actor's pre-tanh mean penalised (:mod:`agent.mean_reg`); the other
+    ``mean_reg`` > 0: sbx's SAC with the actor's pre-tanh mean penalised (:mod:`agent.mean_reg`), or with
+    ``offset_pairs`` (the anchored actor's ``[obs, act]`` pairs) the mean's offset from its anchor; the other
     learners have no such term (``ValueError``). Typed ``Any``: the constructors differ (policy_delay,
     top_quantiles_to_drop_per_net, no tau for CrossQ)."""
     check(backend, algo)
@@ -103,7 +112,7 @@ def algo_class(backend: str, algo: str, mean_reg: float = 0.0) -> Any:
     if mean_reg:
         from agent.mean_reg import mean_regularised_sac
 
-        return mean_regularised_sac(float(mean_reg))
+        return mean_regularised_sac(float(mean_reg), tuple((int(o), int(a)) for o, a in offset_pairs))
     if backend == "sb3":
         from stable_baselines3 import SAC, TD3
 

@@ -87,6 +87,8 @@ class ReproduceConfig:
     #: SAC's (sbx) actor anchored on the observation at these index pairs (TrainConfig.sac_actor_relative); the
     #: baselines then gain the best constant in its frame (``best_constant_relative/``)
     sac_actor_relative: list[list[int]] = field(default_factory=list)
+    #: the mean penalty on the anchored actor's offset (TrainConfig.sac_mean_reg_offset)
+    sac_mean_reg_offset: bool = False
     #: episodes on the validation seeds at every evaluation, for checkpoint selection (0: none)
     select_episodes: int = 0
     #: Adam's learning rate of every network (None: the case's, 3e-4)
@@ -268,6 +270,7 @@ def train_one(cfg: ReproduceConfig, algo: str, seed: int) -> str:
                      sac_mean_reg=cfg.sac_mean_reg if algo == "sac" else 0.0,
                      sac_critic_relative=cfg.sac_critic_relative if algo == "sac" else [],
                      sac_actor_relative=cfg.sac_actor_relative if algo == "sac" else [],
+                     sac_mean_reg_offset=cfg.sac_mean_reg_offset and algo == "sac",
                      sac_gradient_steps_per_action=cfg.sac_gradient_steps_per_action)
     if start < cfg.plays:
         if start == 0 and (0 not in done or (cfg.select_episodes > 0 and 0 not in read_evals(rd / "select.csv"))):

@@ -120,6 +120,9 @@ class TrainConfig:
     #: SAC (sbx): the actor's pre-tanh mean of action ``a`` offset by ``atanh(obs[o])`` for these ``[o, a]`` pairs
     #: (agent.critic_features; ``[]``: the plain actor), e.g. the drop aimed relative to the observed tip
     sac_actor_relative: list[list[int]] = field(default_factory=list)
+    #: SAC (sbx) with ``sac_mean_reg`` and ``sac_actor_relative``: penalise the actor's offset from its anchor rather
+    #: than its anchored mean (agent.mean_reg; False: the mean, as the runs before it)
+    sac_mean_reg_offset: bool = False
     td3_action_noise: float = 0.1
     td3_policy_delay: int = 2
     td3_target_policy_noise: float = 0.2
@@ -287,7 +290,8 @@ def _algo_class(cfg: TrainConfig) -> Any:
     (:class:`agent.demo_bc.DemoBCSAC`) where ``demo_bc`` asks for it (sb3 SAC and a buffer of planned episodes,
     else a ValueError)."""
     if not cfg.demo_bc:
-        return learners.algo_class(cfg.backend, cfg.algo, cfg.sac_mean_reg)
+        return learners.algo_class(cfg.backend, cfg.algo, cfg.sac_mean_reg,
+                                   cfg.sac_actor_relative if cfg.sac_mean_reg_offset else ())
     learners.check_demo_bc(cfg.backend, cfg.algo, cfg.demo_bc, cfg.buffer)
     from agent.demo_bc import DemoBCSAC
 

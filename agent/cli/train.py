@@ -20,6 +20,7 @@ from agent.cli.common import (
     critic_relative,
     env_args,
     env_kwargs,
+    mean_reg_offset,
     reachable,
 )
 
@@ -68,7 +69,8 @@ def cmd_train(args: argparse.Namespace) -> int:
             raise SystemExit(f"expected --demo-bc {cfg.demo_bc} (or none) to resume {run_dir}: a resumed run keeps "
                              f"run.json's settings, got {args.demo_bc}")
         for flag, name, them in (("goal_lack_map", "goal_lack_map", "it"), ("goal_anchor", "goal_anchor", "it"),
-                                 ("goal_features", "goal_features", "them")):
+                                 ("goal_features", "goal_features", "them"),
+                                 ("mean_reg_offset", "sac_mean_reg_offset", "it")):
             if getattr(args, flag) and not getattr(cfg, name):
                 raise SystemExit(f"expected no --{flag.replace('_', '-')} to resume {run_dir} (trained without "
                                  f"{them}): a resumed run keeps run.json's settings")
@@ -101,6 +103,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         check_buffer(args)
         pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))
         actor_pairs = actor_relative(args, backend, algo, args.env, env_kwargs(args))
+        mean_reg_offset(args, actor_pairs)
         kwargs = goal_kwargs(args, env_kwargs(args) if args.cluster else reachable(env_kwargs(args)))
         cfg = TrainConfig(
             algo=cast(Algo, algo),
@@ -133,6 +136,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             sac_mean_reg=args.mean_reg or 0.0,
             sac_critic_relative=pairs,
             sac_actor_relative=actor_pairs,
+            sac_mean_reg_offset=args.mean_reg_offset,
             device=args.device,
             progress_bar=not args.no_progress,
         )

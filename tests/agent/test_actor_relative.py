@@ -123,3 +123,36 @@ def test_a_case_a_run_trains_with_both_relative_and_keeps_them_on_resume(tmp_pat
     err = capsys.readouterr().err
     assert exc.value.code == 2 and "expected --actor-relative to give [[144, 0], [145, 1]]" in err, err
     assert main(["train", "--resume", "--run-dir", str(run), "--plays", "3", "--no-progress"]) == 0
+
+
+def _penalised(offset: bool, coef: float = 0.5) -> Any:
+    from agent.critic_features import actor_policy_kwargs, policy_kwargs
+
+    kwargs: dict[str, Any] = {"net_arch": [64, 64], **actor_policy_kwargs(PAIRS), **policy_kwargs(PAIRS)}
+    cls = learners.algo_class("sbx", "sac", coef, PAIRS if offset else ())
+    model = cls("MlpPolicy", AimEnv(), learning_starts=100, seed=0, verbose=0, ent_coef=0.01, batch_size=64,
+                learning_rate=1e-3, policy_kwargs=kwargs)
+    model.learn(1500)
+    return model
+
+
+def test_the_mean_penalty_on_the_offset_keeps_the_aim_where_the_penalty_on_the_mean_pulls_it_to_the_centre() -> None:
+    from agent.mean_reg import penalised_mean
+
+    obs = jax.numpy.asarray(np.random.default_rng(0).uniform(-0.8, 0.8, (4, 22)), dtype=jax.numpy.float32)
+    mu = jax.numpy.arctanh(obs[:, 20:22])  # a zero offset: nothing to penalise
+    assert np.abs(np.asarray(penalised_mean(mu, obs, tuple(map(tuple, PAIRS))))).max() < 1e-5
+    assert np.allclose(np.asarray(penalised_mean(mu, obs, ())), np.asarray(mu))
+    on_mean, on_offset = (np.median(_aim_errors(_mean(_penalised(off)))) for off in (False, True))
+    assert on_offset < 0.1 and on_mean > 2 * on_offset, (on_offset, on_mean)
+
+
+def test_the_offset_penalty_needs_a_coefficient_and_an_anchored_actor(tmp_path: Path,
+                                                                       capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--local", "--plays", "1", "--run-dir", str(tmp_path / "r"), "--no-progress", "--backend", "sbx",
+              "--observe", "heights+tip", "--mean-reg", "0.1", "--mean-reg-offset"])
+    err = capsys.readouterr().err.strip()
+    assert exc.value.code == 2 and len(err.splitlines()) == 1, err
+    assert err.startswith("deepbuilder train: expected --mean-reg-offset with --mean-reg > 0 and --actor-relative"), err
+    assert not (tmp_path / "r").exists()
