@@ -154,6 +154,45 @@ class ModelPolicy(_Stateless):
         self.failed = not printed(info)
 
 
+#: the x, y steps (the pose action's field units: 1 is half the field) of :class:`StepOnFail`'s n-th retry: a cell
+#: of the 16 x 16 height field (0.125) in the four axis directions, then the four diagonals, then two cells
+RETRY_STEPS: tuple[tuple[float, float], ...] = (
+    (0.125, 0.0), (0.0, 0.125), (-0.125, 0.0), (0.0, -0.125),
+    (0.125, 0.125), (-0.125, 0.125), (-0.125, -0.125), (0.125, -0.125),
+    (0.25, 0.0), (0.0, 0.25), (-0.25, 0.0), (0.0, -0.25))
+
+
+class StepOnFail:
+    """``policy`` with its print moved after a print that printed nothing: after ``n`` failed prints in a row the
+    action's x, y (values 0 and 1) are moved by the n-th of ``steps`` (:data:`RETRY_STEPS`, cycled), clipped to the
+    action box. A refused tool path (an initial block in the way, the robot's reach) is a matter of where the print
+    stands, which a resampled or a turned print at the same place does not change; the oracle likewise steps. A
+    wrapper, so that a learner and a constant get the same retry (their difference stays the learning)."""
+
+    def __init__(self, policy: Any, steps: Sequence[tuple[float, float]] = RETRY_STEPS) -> None:
+        if not steps:
+            raise ValueError("expected at least one x, y step to retry with, got none")
+        self.policy, self.steps, self.fails = policy, np.asarray(steps, dtype=np.float64), 0
+        self.name = f"{policy.name}, stepped on fail"
+
+    def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:
+        self.fails = 0
+        self.policy.reset(obs, info)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        action = np.asarray(self.policy.act(obs), dtype=np.float32).copy()
+        if self.fails:
+            step = self.steps[(self.fails - 1) % len(self.steps)]
+            action[:2] = np.clip(action[:2] + step, -1.0, 1.0)
+        return action
+
+    def after(self, info: dict[str, Any]) -> None:
+        self.fails = 0 if printed(info) else self.fails + 1
+        after = getattr(self.policy, "after", None)
+        if after is not None:
+            after(info)
+
+
 class PrintOracle:
     """Case B's scripted oracle with the structure-relative pose action (``pose_height: "structure"``): it reads
     the initial blocks' true positions at the reset and grows a column on every block, the lowest column first (so

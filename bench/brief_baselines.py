@@ -9,13 +9,16 @@ simulated actions (the planner's trials and committed acts; for the others their
 Every policy plays the goal env in this process (``deepbuilder/PrintingGoalLocal-v0``, the structure-relative
 pose action, ``heights16``), or on the instance manager at ``--manager-url`` (``deepbuilder/PrintingGoal-v0``; the
 token from ``$DEEPBUILDER_TOKEN``); ``--run LABEL=RUN_DIR`` adds a trained run (its run.json's env kwargs but the
-briefs). ``--instances N`` gives the planner N - 1 helper envs that share its trials (the same plan; in parallel on
-the manager, taking turns in this process): ``seconds`` has the planner's wall time per brief.
+briefs). ``--step-on-fail`` also plays the scripted policy and each constant with
+:class:`agent.baselines.StepOnFail` (the print moved a cell and farther after one that printed nothing; the retry
+``bench/brief_learners.py --step-on-fail`` gives a learner). ``--instances N`` gives the planner N - 1 helper envs
+that share its trials (the same plan; in parallel on the manager, taking turns in this process): ``seconds`` has the
+planner's wall time per brief.
 
 Run: .venv/bin/python bench/brief_baselines.py [--briefs held_out:column,held_out:canopy] [--episodes 10]
      [--select 2] [--no-constant] [--policies planner] [--population 8 --iterations 2] [--score check]
      [--restarts 2 --planner-seed 0] [--beam 12] [--instances 2 --manager-url http://127.0.0.1:8000]
-     [--run HER=runs/her/s0 ...] [--out bench/results/brief_baselines.json]
+     [--run HER=runs/her/s0 ...] [--step-on-fail] [--out bench/results/brief_baselines.json]
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ import gymnasium as gym
 
 import agent.envs  # noqa: F401  (registration)
 from agent import briefs as briefs_mod
-from agent.baselines import ConstantPolicy, ModelPolicy, RandomPolicy
+from agent.baselines import ConstantPolicy, ModelPolicy, RandomPolicy, StepOnFail
 from agent.goal_anchor import AnchoredConstantPolicy
 from agent.goal_baselines import HELD_OUT_SEED, BriefOracle, best_constant_goal, brief_rows, summary
 from agent.planner import CemPlanner
@@ -66,6 +69,8 @@ def main() -> None:
     ap.add_argument("--manager-url", default=None, help="play on this instance manager instead of in this process")
     ap.add_argument("--config", default='{"material": "ninjaflex"}')
     ap.add_argument("--run", action="append", default=[], metavar="LABEL=RUN_DIR")
+    ap.add_argument("--step-on-fail", action="store_true", help="also play the scripted policy and each constant with "
+                    "the print moved after one that printed nothing (agent.baselines.StepOnFail)")
     ap.add_argument("--out", default="bench/results/brief_baselines.json")
     args = ap.parse_args()
     wanted = {p.strip() for p in args.policies.split(",") if p.strip()}
@@ -111,6 +116,9 @@ def main() -> None:
                 from agent.evaluate import load_policy
 
                 policies.append(ModelPolicy(load_policy(run_dir), name=label))
+            if args.step_on_fail:
+                policies += [StepOnFail(p) for p in policies
+                             if p.name in ("scripted", "best_constant", "anchored_constant")]
             for policy in policies:
                 t0 = time.perf_counter()
                 rows += brief_rows(env, policy, seeds)

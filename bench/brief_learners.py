@@ -10,7 +10,7 @@ the goal env with its runs' observation and scene config (run.json), ``--config`
 
 Run: .venv/bin/python bench/brief_learners.py --arm HER=runs/her_s{seed} --arm SAC=runs/sac_s{seed} --seeds 0-4
      [--at 500] [--briefs held_out:column,held_out:canopy] [--episodes 20] [--pair HER,SAC]
-     [--stochastic | --resample-on-fail] [--out bench/results/brief_learners.json]
+     [--stochastic | --resample-on-fail | --step-on-fail] [--out bench/results/brief_learners.json]
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import numpy as np
 
 import agent.envs  # noqa: F401  (registration)
 from agent import briefs as briefs_mod
-from agent.baselines import ModelPolicy
+from agent.baselines import ModelPolicy, StepOnFail
 from agent.evaluate import load_policy
 from agent.goal_baselines import HELD_OUT_SEED, brief_rows, wilson
 from agent.reproduce_report import interval
@@ -62,8 +62,12 @@ def main() -> None:
                     "Gaussian; torch seeded 0) instead of their means")
     ap.add_argument("--resample-on-fail", action="store_true", help="the mean actions, but a sampled one after a "
                     "step that printed nothing (agent.baselines.ModelPolicy)")
+    ap.add_argument("--step-on-fail", action="store_true", help="the mean actions, the print moved a cell and "
+                    "farther after a step that printed nothing (agent.baselines.StepOnFail)")
     ap.add_argument("--out", default="bench/results/brief_learners.json")
     args = ap.parse_args()
+    if args.step_on_fail and (args.stochastic or args.resample_on_fail):
+        ap.error("expected one retry: --step-on-fail, --resample-on-fail or --stochastic, got more")
     arms = dict(a.split("=", 1) for a in args.arm)
     seeds, chosen = seeds_of(args.seeds), briefs_mod.select(args.briefs)
     episodes = list(range(HELD_OUT_SEED, HELD_OUT_SEED + args.episodes))
@@ -81,8 +85,11 @@ def main() -> None:
                     run = Path(pattern.format(seed=seed))
                     if args.at is not None:
                         run = run / f"at_{args.at}"
-                    policy = ModelPolicy(load_policy(run), name=label, deterministic=not args.stochastic,
-                                         resample_on_fail=args.resample_on_fail)
+                    policy: Any = ModelPolicy(load_policy(run), name=label, deterministic=not args.stochastic,
+                                              resample_on_fail=args.resample_on_fail)
+                    if args.step_on_fail:
+                        policy = StepOnFail(policy)
+                        policy.name = label
                     rows += [{**r, "arm": label, "train_seed": seed} for r in brief_rows(env, policy, episodes)]
             finally:
                 env.close()
@@ -99,7 +106,8 @@ def main() -> None:
                           "pooled_hi": phi, "segments": float(np.median([r["segments"] for r in rs]))})
     at = (f"at play {args.at}" if args.at is not None else "last checkpoint") + (
         ", sampled actions" if args.stochastic else ", the mean actions" + (
-            ", sampled after a step that printed nothing" if args.resample_on_fail else ""))
+            ", sampled after a step that printed nothing" if args.resample_on_fail else
+            ", moved a cell and farther after a step that printed nothing" if args.step_on_fail else ""))
     print(f"### {at}; {len(seeds)} training seeds x {args.episodes} held-out episodes per brief\n")
     print("| brief | arm | success per training seed | median [95 % CI] | pooled [Wilson 95 %] | segments |")
     print("|---|---|---|---|---|---|")
@@ -128,7 +136,8 @@ def main() -> None:
     print(f"\nwrote {out}\ncommand: .venv/bin/python bench/brief_learners.py " + " ".join(
         f"--arm {a}" for a in args.arm) + f" --seeds {args.seeds}" + (f" --at {args.at}" if args.at else "")
         + f" --briefs {args.briefs} --episodes {args.episodes}" + (f" --pair {args.pair}" if args.pair else "")
-        + (" --stochastic" if args.stochastic else "") + (" --resample-on-fail" if args.resample_on_fail else ""))
+        + (" --stochastic" if args.stochastic else "") + (" --resample-on-fail" if args.resample_on_fail else "")
+        + (" --step-on-fail" if args.step_on_fail else ""))
 
 
 if __name__ == "__main__":

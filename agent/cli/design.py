@@ -41,8 +41,12 @@ def cmd_design(args: argparse.Namespace) -> int:
                          f"--out or add --force")
     if args.model is not None and not (Path(args.model) / "run.json").is_file() and not Path(args.model).is_file():
         raise UsageError(f"expected --model a deepbuilder train run folder or model.zip, got {args.model}")
-    if args.resample_on_fail and args.model is None:
-        raise UsageError("expected --resample-on-fail with --model (a trained policy), got it with the planner")
+    for flag in ("resample_on_fail", "step_on_fail"):
+        if getattr(args, flag) and args.model is None:
+            raise UsageError(f"expected --{flag.replace('_', '-')} with --model (a trained policy), got it with the "
+                             f"planner")
+    if args.resample_on_fail and args.step_on_fail:
+        raise UsageError("expected one retry, --resample-on-fail or --step-on-fail, got both")
     if args.manager_url:
         require_manager(args.manager_url)
     import gymnasium as gym
@@ -114,6 +118,10 @@ def _build(env: Any, args: argparse.Namespace, helpers: list[Any]) -> tuple[list
 
             torch.manual_seed(args.seed)  # the sampled retries replay with the seed
         policy = ModelPolicy(load_policy(args.model), resample_on_fail=args.resample_on_fail)
+        if args.step_on_fail:
+            from agent.baselines import StepOnFail
+
+            policy = StepOnFail(policy)
     else:
         policy = BriefOracle(env.scene_cfg)
     obs, info = env.reset(seed=args.seed)
@@ -195,6 +203,9 @@ def add_parser(sub: Any) -> None:
                    "planner")
     d.add_argument("--resample-on-fail", action="store_true", help="--model: after a print that printed nothing, "
                    "a sampled action instead of the policy's mean (which would repeat the failed print)")
+    d.add_argument("--step-on-fail", action="store_true", help="--model: after a print that printed nothing, the "
+                   "policy's mean moved a cell of the field, then farther (a refused tool path is a matter of where "
+                   "the print stands; on the held-out briefs it meets more than --resample-on-fail)")
     d.add_argument("--seed", type=int, default=0, help="the scene's start (its initial blocks) and the planner's draws")
     d.add_argument("--population", type=int, default=8, help="cem: trial actions per round")
     d.add_argument("--iterations", type=int, default=2, help="cem: rounds per committed action")

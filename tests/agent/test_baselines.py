@@ -12,12 +12,14 @@ import pytest
 import agent.envs  # noqa: F401  (registers the ids)
 from agent.baselines import (
     ORACLE_YAWS_ONLY,
+    RETRY_STEPS,
     AsModel,
     ConstantPolicy,
     ModelPolicy,
     PrintOracle,
     RandomPolicy,
     StackOracle,
+    StepOnFail,
     best_constant,
     block_sweep,
     oracle_for,
@@ -150,3 +152,53 @@ def test_a_model_policy_samples_after_a_print_that_printed_nothing_only_when_ask
     policy.reset(np.zeros(3), {})  # a new play starts from the mean
     policy.act(np.zeros(3))
     assert model.asked[-1] is True
+
+
+class _Record(ConstantPolicy):
+    """A constant that records what it was told after each step (StepOnFail forwards ``after``)."""
+
+    def __init__(self, action: list[float]) -> None:
+        super().__init__(action)
+        self.told: list[dict[str, Any]] = []
+
+    def after(self, info: dict[str, Any]) -> None:
+        self.told.append(info)
+
+
+def test_a_stepped_retry_moves_the_print_a_step_further_per_failure_and_back_after_a_print() -> None:
+    inner = _Record([0.95, 0.0, 0.3])
+    policy = StepOnFail(inner)
+    policy.reset(np.zeros(3), {})
+    obs, failed, ok = np.zeros(3), {"printable": True, "toolpath_failed": True}, {"printable": True}
+    assert np.allclose(policy.act(obs), [0.95, 0.0, 0.3])
+    policy.after(failed)
+    assert np.allclose(policy.act(obs), [1.0, 0.0, 0.3])  # the first step (+x), clipped to the box
+    policy.after({"printable": False})
+    assert np.allclose(policy.act(obs), [0.95, RETRY_STEPS[1][1], 0.3])  # the second: +y, the rest kept
+    policy.after(ok)
+    assert np.allclose(policy.act(obs), [0.95, 0.0, 0.3]) and inner.told == [failed, {"printable": False}, ok]
+    for _ in range(len(RETRY_STEPS) + 1):  # the steps cycle
+        policy.after(failed)
+    assert np.allclose(policy.act(obs)[:2], np.clip(np.array([0.95, 0.0]) + RETRY_STEPS[0], -1, 1))
+    policy.reset(obs, {})
+    assert np.allclose(policy.act(obs), [0.95, 0.0, 0.3])
+    with pytest.raises(ValueError, match="at least one x, y step"):
+        StepOnFail(inner, steps=())
+
+
+def test_a_stepped_retry_builds_a_column_where_the_same_aim_is_refused_to_the_end_of_the_play() -> None:
+    from agent import briefs
+    from agent.goal_anchor import AnchoredConstantPolicy
+    from agent.goal_baselines import play_brief
+
+    env: Any = gym.make("deepbuilder/PrintingGoalLocal-v0", briefs=briefs.select("held_out:column"),
+                        config={"material": "ninjaflex"}).unwrapped
+    try:
+        def aim() -> AnchoredConstantPolicy:  # a print at the centroid of what the goal lacks
+            return AnchoredConstantPolicy(np.zeros(env.action_space.shape), env.goal_cells())
+
+        plain, stepped = (play_brief(env, p, 100008, None) for p in (aim(), StepOnFail(aim())))
+    finally:
+        env.close()
+    assert plain["segments"] == 0 and not plain["success"], plain  # a refused tool path, the same every action
+    assert stepped["segments"] >= 3 and stepped["success"], stepped

@@ -60,11 +60,18 @@ def test_a_bad_brief_is_exit_2_in_one_line(brief: str, message: str, tmp_path: P
     assert not (tmp_path / "d").exists()
 
 
-def test_resample_on_fail_without_a_model_is_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+@pytest.mark.parametrize("flags, expected", [
+    (["--resample-on-fail"], "expected --resample-on-fail with --model"),
+    (["--step-on-fail"], "expected --step-on-fail with --model"),
+    (["--model", str(BRIEF), "--resample-on-fail", "--step-on-fail"], "expected one retry"),
+])
+def test_a_retry_without_a_model_or_two_retries_are_exit_2(flags: list[str], expected: str, tmp_path: Path,
+                                           capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
-        main(["design", str(BRIEF), "--out", str(tmp_path / "d"), "--resample-on-fail"])
+        main(["design", str(BRIEF), "--out", str(tmp_path / "d"), *flags])
     assert exc.value.code == 2
-    assert "expected --resample-on-fail with --model" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert expected in err and len(err.strip().splitlines()) == 1, err
     assert not (tmp_path / "d").exists()
 
 

@@ -193,6 +193,14 @@ def test_goal_features_train_with_her_save_and_load(tmp_path: Path) -> None:
         plans.append(json.loads((tmp_path / name / "plan.json").read_text()))
     assert plans[0]["actions"] and plans[0]["actions"] == plans[1]["actions"]
     assert plans[0]["model"] == str(run)
+    # or with the mean moved after a failed print (both retries at once: refused)
+    assert main(["design", "column-low", "--model", str(run), "--step-on-fail", "--seed", "3", "--out",
+                 str(tmp_path / "d3"), "--no-execute", "--config", json.dumps(CONFIG)]) in (0, 1)
+    assert json.loads((tmp_path / "d3" / "plan.json").read_text())["actions"]
+    with pytest.raises(SystemExit) as exc:
+        main(["design", "column-low", "--model", str(run), "--step-on-fail", "--resample-on-fail", "--out",
+              str(tmp_path / "d4")])
+    assert exc.value.code == 2 and not (tmp_path / "d4").exists()
 
 
 @pytest.mark.parametrize("extra, expected", [
