@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import gymnasium as gym
@@ -72,7 +73,7 @@ def main() -> None:
         try:
             cells = np.asarray(env.goal_cells())
             for name, fn in ANCHORS.items():
-                best = best_constant_goal(env, [0, 1], policy_of=lambda a, f=fn, c=cells: FramedConstant(a, c, f))
+                best = best_constant_goal(env, [0, 1], policy_of=partial(FramedConstant, cells=cells, anchor=fn))
                 rates = []
                 for step in (False, True):
                     policy: Any = FramedConstant(best, cells, fn)

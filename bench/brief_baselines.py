@@ -27,6 +27,7 @@ import argparse
 import json
 import os
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -106,7 +107,7 @@ def main() -> None:
                 t0 = time.perf_counter()
                 cells = env.goal_cells()
                 best = best_constant_goal(env, list(range(args.select)),
-                                          policy_of=lambda a, c=cells: AnchoredConstantPolicy(a, c))
+                                          policy_of=partial(AnchoredConstantPolicy, cells=cells))
                 anchored = AnchoredConstantPolicy(best, cells)
                 anchored.name = "anchored_constant"
                 timings[f"cem_anchored_constant_{brief.name}"] = time.perf_counter() - t0
