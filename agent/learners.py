@@ -92,6 +92,13 @@ def check_actor_pairs(backend: str, algo: str, pairs: list[list[int]], obs_dim: 
                          f"{', '.join(f'{o}:{a}' for o, a in pairs)}")
 
 
+def check_critic_layer_norm(backend: str, algo: str) -> None:
+    """Raise ``ValueError`` unless sbx's SAC (its critic takes ``layer_norm``) learns."""
+    if (backend, algo) != ("sbx", "sac"):
+        raise ValueError(f"expected backend sbx and algo sac with --critic-layer-norm (sbx's SAC critic's option), got "
+                         f"backend {backend!r} and algo {algo!r}")
+
+
 def check_mean_reg_offset(mean_reg: float, actor_pairs: list[list[int]]) -> None:
     """Raise ``ValueError`` unless the offset penalty has a coefficient and an anchored actor to take it from."""
     if not (mean_reg > 0 and actor_pairs):

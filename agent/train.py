@@ -123,6 +123,9 @@ class TrainConfig:
     #: SAC (sbx) with ``sac_mean_reg`` and ``sac_actor_relative``: penalise the actor's offset from its anchor rather
     #: than its anchored mean (agent.mean_reg; False: the mean, as the runs before it)
     sac_mean_reg_offset: bool = False
+    #: SAC (sbx): layer normalisation after each hidden layer of the critic (sbx's ``layer_norm``; Ball et al.'s RLPD
+    #: and Nauman et al.'s BRO keep a critic's values from drifting with it); False: none, sbx's default
+    sac_critic_layer_norm: bool = False
     td3_action_noise: float = 0.1
     td3_policy_delay: int = 2
     td3_target_policy_noise: float = 0.2
@@ -220,6 +223,9 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
     if cfg.demo_bc:
         common["demo_bc"] = cfg.demo_bc
     common["policy_kwargs"].update(_relative_kwargs(cfg, venv))
+    if cfg.sac_critic_layer_norm:
+        learners.check_critic_layer_norm(cfg.backend, cfg.algo)
+        common["policy_kwargs"]["layer_norm"] = True
     policy: Any = "MlpPolicy"
     if isinstance(venv.observation_space, gym_spaces.Dict):  # a goal env: observation and goals side by side
         policy = "MultiInputPolicy"

@@ -152,20 +152,26 @@ def add_mean_reg(p: argparse.ArgumentParser) -> None:
                    help="SAC with --backend sbx: add COEF * mean(mu^2) of the policy's pre-tanh mean to the actor "
                    "loss, so that a mean driven past the action box's bound (where tanh's gradient vanishes and the "
                    "policy stays) is pulled back; Haarnoja et al.'s original code used 1e-3 (default: 0, none)")
+    p.add_argument("--critic-layer-norm", action="store_true",
+                   help="SAC with --backend sbx: layer normalisation after each hidden layer of the critic, which "
+                   "keeps a critic's values from drifting over a long run (default: none)")
     p.add_argument("--mean-reg-offset", action="store_true",
                    help="with --mean-reg and --actor-relative: penalise the actor's offset from its anchor (the aim "
                    "pulled toward the tip) rather than its anchored mean (the aim pulled toward the field's centre)")
 
 
-def mean_reg_offset(args: argparse.Namespace, actor_pairs: list[list[int]]) -> None:
-    """``--mean-reg-offset`` checked against ``--mean-reg`` and the actor's pairs: ``UsageError``."""
-    if args.mean_reg_offset:
-        from agent import learners
+def sac_options(args: argparse.Namespace, actor_pairs: list[list[int]], backend: str, algo: str) -> None:
+    """``--mean-reg-offset`` checked against ``--mean-reg`` and the actor's pairs, ``--critic-layer-norm`` against
+    the learner: ``UsageError``."""
+    from agent import learners
 
-        try:
+    try:
+        if args.mean_reg_offset:
             learners.check_mean_reg_offset(args.mean_reg or 0.0, actor_pairs)
-        except ValueError as exc:
-            raise UsageError(f"deepbuilder {args.cmd}: {exc}") from None
+        if args.critic_layer_norm:
+            learners.check_critic_layer_norm(backend, algo)
+    except ValueError as exc:
+        raise UsageError(f"deepbuilder {args.cmd}: {exc}") from None
 
 
 def add_critic_relative(p: argparse.ArgumentParser) -> None:

@@ -20,8 +20,8 @@ from agent.cli.common import (
     critic_relative,
     env_args,
     env_kwargs,
-    mean_reg_offset,
     reachable,
+    sac_options,
 )
 
 
@@ -51,7 +51,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         raise UsageError(f"deepbuilder reproduce: {exc}") from None
     pairs = critic_relative(args, args.backend, "sac", args.env, env_kwargs(args)) if "sac" in args.algos else []
     actor_pairs = actor_relative(args, args.backend, "sac", args.env, env_kwargs(args)) if "sac" in args.algos else []
-    mean_reg_offset(args, actor_pairs)
+    sac_options(args, actor_pairs, args.backend, "sac" if "sac" in args.algos else args.algos[0])
     cfg = ReproduceConfig(
         out=args.out or f"runs/reproduce-{args.case}", seeds=args.seeds, first_seed=args.first_seed,
         algos=list(args.algos), backend=args.backend, plays=args.plays,
@@ -68,6 +68,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         sac_critic_relative=pairs,
         sac_actor_relative=actor_pairs,
         sac_mean_reg_offset=args.mean_reg_offset,
+        sac_critic_layer_norm=args.critic_layer_norm,
         select_episodes=args.select_episodes,
         best_constant=args.best_constant,
         learning_rate=args.lr,

@@ -20,8 +20,8 @@ from agent.cli.common import (
     critic_relative,
     env_args,
     env_kwargs,
-    mean_reg_offset,
     reachable,
+    sac_options,
 )
 
 
@@ -70,7 +70,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                              f"run.json's settings, got {args.demo_bc}")
         for flag, name, them in (("goal_lack_map", "goal_lack_map", "it"), ("goal_anchor", "goal_anchor", "it"),
                                  ("goal_features", "goal_features", "them"),
-                                 ("mean_reg_offset", "sac_mean_reg_offset", "it")):
+                                 ("mean_reg_offset", "sac_mean_reg_offset", "it"),
+                                 ("critic_layer_norm", "sac_critic_layer_norm", "it")):
             if getattr(args, flag) and not getattr(cfg, name):
                 raise SystemExit(f"expected no --{flag.replace('_', '-')} to resume {run_dir} (trained without "
                                  f"{them}): a resumed run keeps run.json's settings")
@@ -103,7 +104,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         check_buffer(args)
         pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))
         actor_pairs = actor_relative(args, backend, algo, args.env, env_kwargs(args))
-        mean_reg_offset(args, actor_pairs)
+        sac_options(args, actor_pairs, backend, algo)
         kwargs = goal_kwargs(args, env_kwargs(args) if args.cluster else reachable(env_kwargs(args)))
         cfg = TrainConfig(
             algo=cast(Algo, algo),
@@ -137,6 +138,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             sac_critic_relative=pairs,
             sac_actor_relative=actor_pairs,
             sac_mean_reg_offset=args.mean_reg_offset,
+            sac_critic_layer_norm=args.critic_layer_norm,
             device=args.device,
             progress_bar=not args.no_progress,
         )

@@ -134,3 +134,37 @@ def test_the_objects_pairs_read_the_blocks_of_a_real_printing_scene() -> None:
             assert obs[pairs[2 * k + 1][0]] == pytest.approx((y - fy) / (sy / 2), abs=0.05)
     finally:
         env.close()
+
+
+def test_a_layer_normalised_critic_trains_on_case_a_keeps_it_on_resume_and_needs_sbx_sac(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from flax.traverse_util import flatten_dict
+
+    from agent.evaluate import load_policy
+
+    run = tmp_path / "r"
+    argv = ["train", "--local", "--backend", "sbx", "--action", "structure", "--observe", "heights+tip",
+            "--play-length", "3", "--plays", "2", "--learning-starts", "4", "--batch-size", "8", "--no-progress",
+            "--critic-relative", "tip", "--critic-layer-norm", "--run-dir", str(run)]
+    assert main(argv) == 0
+    assert json.loads((run / "run.json").read_text())["sac_critic_layer_norm"] is True
+
+    def norms(model: Any) -> list[str]:
+        return ["/".join(k) for k in flatten_dict(model.policy.qf_state.params) if "LayerNorm" in "/".join(k)]
+
+    model = load_policy(run)
+    assert norms(model) and not [k for k in flatten_dict(model.policy.actor_state.params) if "LayerNorm" in str(k)]
+    assert main(["train", "--resume", "--run-dir", str(run), "--plays", "3", "--no-progress"]) == 0
+    assert norms(load_policy(run)) == norms(model)
+    plain = tmp_path / "p"
+    assert main([*argv[:-3], "--run-dir", str(plain)]) == 0
+    assert not norms(load_policy(plain))
+    capsys.readouterr()  # the runs' logs
+    with pytest.raises(SystemExit) as exc:
+        main(["train", "--local", "--plays", "1", "--critic-layer-norm", "--run-dir", str(tmp_path / "x")])
+    err = capsys.readouterr().err.strip()
+    assert exc.value.code == 2 and err.startswith("deepbuilder train: expected backend sbx and algo sac with "
+                                                  "--critic-layer-norm"), err
+    assert not (tmp_path / "x").exists()
