@@ -169,7 +169,7 @@ class StepOnFail:
     stands, which a resampled or a turned print at the same place does not change; the oracle likewise steps. A
     wrapper, so that a learner and a constant get the same retry (their difference stays the learning)."""
 
-    def __init__(self, policy: Any, steps: Sequence[tuple[float, float]] = RETRY_STEPS) -> None:
+    def __init__(self, policy: Policy, steps: Sequence[tuple[float, float]] = RETRY_STEPS) -> None:
         if not steps:
             raise ValueError("expected at least one x, y step to retry with, got none")
         self.policy, self.steps, self.fails = policy, np.asarray(steps, dtype=np.float64), 0
@@ -188,9 +188,7 @@ class StepOnFail:
 
     def after(self, info: dict[str, Any]) -> None:
         self.fails = 0 if printed(info) else self.fails + 1
-        after = getattr(self.policy, "after", None)
-        if after is not None:
-            after(info)
+        self.policy.after(info)
 
 
 class PrintOracle:

@@ -20,23 +20,29 @@ that uses it. SB3's SAC only (TD3's actor squashes inside its network); the acto
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
 from agent.baselines import ANCHOR_CLIP, ConstantPolicy, shifted
 
-__all__ = ["ANCHOR_CLIP", "AnchoredConstantPolicy", "anchored", "lack_centroid"]
+__all__ = ["ANCHOR_CLIP", "AnchoredConstantPolicy", "anchored", "lack_centroid", "lack_shortfall"]
+
+
+def lack_shortfall(obs: Mapping[str, Any]) -> np.ndarray:
+    """``(k,)`` float64: what one goal observation still lacks per goal cell (``desired_goal`` less
+    ``achieved_goal``, >= 0, and 0 where nothing is desired)."""
+    desired = np.asarray(obs["desired_goal"], dtype=np.float64).reshape(-1)
+    achieved = np.asarray(obs["achieved_goal"], dtype=np.float64).reshape(-1)
+    return np.asarray(np.maximum(desired - achieved, 0.0) * (desired > 0))
 
 
 def lack_centroid(obs: Mapping[str, Any], cells: np.ndarray) -> np.ndarray:
     """``(2,)`` float64: the lack's centroid x, y (field units) of one goal observation (``achieved_goal``,
     ``desired_goal`` ``(k,)``; ``cells`` ``(k, 2)``), as :func:`agent.goal_features.summary` computes it (0, 0 when
     nothing lacks)."""
-    desired = np.asarray(obs["desired_goal"], dtype=np.float64).reshape(-1)
-    achieved = np.asarray(obs["achieved_goal"], dtype=np.float64).reshape(-1)
-    short = np.maximum(desired - achieved, 0.0) * (desired > 0)
+    short = lack_shortfall(obs)
     total = float(short.sum())
     return np.asarray(short @ cells / max(total, 1e-6), dtype=np.float64)
 
@@ -51,13 +57,15 @@ def anchored(a: np.ndarray, centroid: np.ndarray) -> np.ndarray:
 
 class AnchoredConstantPolicy(ConstantPolicy):
     """A constant action in the goal's frame (:func:`anchored`): the print at a fixed offset from the lack's
-    centroid of each observation, the other values fixed."""
+    centroid of each observation (or from another ``anchor(obs, cells)``, ``(2,)`` field units), the other values
+    fixed."""
 
     name = "constant in the goal's frame"
 
-    def __init__(self, action: np.ndarray, cells: Sequence[Sequence[float]]) -> None:
+    def __init__(self, action: np.ndarray, cells: Sequence[Sequence[float]] | np.ndarray,
+                 anchor: Callable[[Any, np.ndarray], np.ndarray] = lack_centroid) -> None:
         super().__init__(action)
-        self.cells = np.asarray(cells, dtype=np.float64)
+        self.cells, self.anchor = np.asarray(cells, dtype=np.float64), anchor
 
     def act(self, obs: Any) -> np.ndarray:
-        return anchored(super().act(obs), lack_centroid(obs, self.cells))
+        return anchored(super().act(obs), self.anchor(obs, self.cells))

@@ -19,45 +19,28 @@ import numpy as np
 
 import agent.envs  # noqa: F401  (registration)
 from agent import briefs as briefs_mod
-from agent.baselines import ConstantPolicy, StepOnFail
-from agent.goal_anchor import anchored, lack_centroid
+from agent.baselines import StepOnFail
+from agent.goal_anchor import AnchoredConstantPolicy, lack_centroid, lack_shortfall
 from agent.goal_baselines import HELD_OUT_SEED, best_constant_goal, brief_rows
 
 Anchor = Callable[[Any, np.ndarray], np.ndarray]
 
 
-def _short(obs: Any) -> np.ndarray:
-    d = np.asarray(obs["desired_goal"], dtype=np.float64).reshape(-1)
-    a = np.asarray(obs["achieved_goal"], dtype=np.float64).reshape(-1)
-    return np.maximum(d - a, 0.0) * (d > 0)
-
-
 def nearest_lacking(obs: Any, cells: np.ndarray) -> np.ndarray:
     """``(2,)``: the lacking cell (field units) nearest the lack's centroid (the centroid when nothing lacks)."""
-    c, s = lack_centroid(obs, cells), _short(obs)
+    c, s = lack_centroid(obs, cells), lack_shortfall(obs)
     idx = np.flatnonzero(s > 0)
     return c if not len(idx) else np.asarray(cells[idx[np.argmin(np.linalg.norm(cells[idx] - c, axis=1))]])
 
 
 def weighted(obs: Any, cells: np.ndarray, power: float = 4.0) -> np.ndarray:
     """``(2,)``: the centroid of the cells weighted by their shortfall^power (field units)."""
-    w = _short(obs) ** power
+    w = lack_shortfall(obs) ** power
     return np.asarray(w @ cells / max(float(w.sum()), 1e-12))
 
 
 ANCHORS: dict[str, Anchor] = {"centroid": lack_centroid, "nearest lacking cell": nearest_lacking,
                               "shortfall^4 centroid": weighted}
-
-
-class FramedConstant(ConstantPolicy):
-    """A constant action in the frame of ``anchor``."""
-
-    def __init__(self, action: np.ndarray, cells: np.ndarray, anchor: Anchor) -> None:
-        super().__init__(action)
-        self.cells, self.anchor = np.asarray(cells, dtype=np.float64), anchor
-
-    def act(self, obs: Any) -> np.ndarray:
-        return anchored(super().act(obs), self.anchor(obs, self.cells))
 
 
 def main() -> None:
@@ -73,10 +56,11 @@ def main() -> None:
         try:
             cells = np.asarray(env.goal_cells())
             for name, fn in ANCHORS.items():
-                best = best_constant_goal(env, [0, 1], policy_of=partial(FramedConstant, cells=cells, anchor=fn))
+                best = best_constant_goal(env, [0, 1], policy_of=partial(AnchoredConstantPolicy, cells=cells,
+                                                                             anchor=fn))
                 rates = []
                 for step in (False, True):
-                    policy: Any = FramedConstant(best, cells, fn)
+                    policy: Any = AnchoredConstantPolicy(best, cells, anchor=fn)
                     policy = StepOnFail(policy) if step else policy
                     rates.append(np.mean([r["success"] for r in brief_rows(env, policy, seeds)]))
                 print(f"| {brief.name} | {name} | {rates[0]:.2f} | {rates[1]:.2f} |", flush=True)
