@@ -126,6 +126,10 @@ class TrainConfig:
     #: SAC (sbx): layer normalisation after each hidden layer of the critic (sbx's ``layer_norm``; Ball et al.'s RLPD
     #: and Nauman et al.'s BRO keep a critic's values from drifting with it); False: none, sbx's default
     sac_critic_layer_norm: bool = False
+    #: the critic's targets over this many steps of the play (SB3's / sbx's ``n_steps``, the ``NStepReplayBuffer``:
+    #: r_t + g r_t+1 + ... + g^(n-1) r_t+n-1 + g^n Q, cut at the play's end); 1: the one-step target. Not with a goal
+    #: env's Dict observation (HER)
+    n_step: int = 1
     td3_action_noise: float = 0.1
     td3_policy_delay: int = 2
     td3_target_policy_noise: float = 0.2
@@ -240,6 +244,9 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
         common["replay_buffer_class"] = HerReplayBuffer
         common["replay_buffer_kwargs"] = {"n_sampled_goal": cfg.her_n_sampled_goal,
                                           "goal_selection_strategy": cfg.her_strategy}
+    if cfg.n_step != 1:
+        learners.check_n_step(cfg.n_step, cfg.algo, isinstance(venv.observation_space, gym_spaces.Dict))
+        common["n_steps"] = cfg.n_step
     if cfg.sac_target_entropy_per_dim is not None and cfg.algo != "td3":
         common["target_entropy"] = cfg.sac_target_entropy_per_dim * int(np.prod(venv.action_space.shape))
     if cfg.algo == "sac":

@@ -26,6 +26,7 @@ import numpy as np
 import agent.envs  # noqa: F401  (registration)
 from agent import briefs as briefs_mod
 from agent.baselines import ModelPolicy, StepOnFail
+from agent.critic_select import CriticSelect
 from agent.evaluate import load_policy
 from agent.goal_baselines import HELD_OUT_SEED, brief_rows, wilson
 from agent.reproduce_report import interval
@@ -64,6 +65,8 @@ def main() -> None:
                     "step that printed nothing (agent.baselines.ModelPolicy)")
     ap.add_argument("--step-on-fail", action="store_true", help="the mean actions, the print moved a cell and "
                     "farther after a step that printed nothing (agent.baselines.StepOnFail)")
+    ap.add_argument("--critic-select", default=None, metavar="K,SIGMA,ITERS", help="the mean action chosen by the "
+                    "model's critic among it and K candidates around it (agent.critic_select.CriticSelect)")
     ap.add_argument("--out", default="bench/results/brief_learners.json")
     args = ap.parse_args()
     if args.step_on_fail and (args.stochastic or args.resample_on_fail):
@@ -85,7 +88,11 @@ def main() -> None:
                     run = Path(pattern.format(seed=seed))
                     if args.at is not None:
                         run = run / f"at_{args.at}"
-                    policy: Any = ModelPolicy(load_policy(run), name=label, deterministic=not args.stochastic,
+                    model = load_policy(run)
+                    if args.critic_select:
+                        k, sig, its = args.critic_select.split(",")
+                        model = CriticSelect(model, int(k), float(sig), int(its), seed=seed)
+                    policy: Any = ModelPolicy(model, name=label, deterministic=not args.stochastic,
                                               resample_on_fail=args.resample_on_fail)
                     if args.step_on_fail:
                         policy = StepOnFail(policy)
@@ -107,7 +114,8 @@ def main() -> None:
     at = (f"at play {args.at}" if args.at is not None else "last checkpoint") + (
         ", sampled actions" if args.stochastic else ", the mean actions" + (
             ", sampled after a step that printed nothing" if args.resample_on_fail else
-            ", moved a cell and farther after a step that printed nothing" if args.step_on_fail else ""))
+            ", moved a cell and farther after a step that printed nothing" if args.step_on_fail else "")) + (
+        f", chosen by the critic ({args.critic_select})" if args.critic_select else "")
     print(f"### {at}; {len(seeds)} training seeds x {args.episodes} held-out episodes per brief\n")
     print("| brief | arm | success per training seed | median [95 % CI] | pooled [Wilson 95 %] | segments |")
     print("|---|---|---|---|---|---|")
@@ -137,7 +145,8 @@ def main() -> None:
         f"--arm {a}" for a in args.arm) + f" --seeds {args.seeds}" + (f" --at {args.at}" if args.at else "")
         + f" --briefs {args.briefs} --episodes {args.episodes}" + (f" --pair {args.pair}" if args.pair else "")
         + (" --stochastic" if args.stochastic else "") + (" --resample-on-fail" if args.resample_on_fail else "")
-        + (" --step-on-fail" if args.step_on_fail else ""))
+        + (" --step-on-fail" if args.step_on_fail else "")
+        + (f" --critic-select {args.critic_select}" if args.critic_select else ""))
 
 
 if __name__ == "__main__":

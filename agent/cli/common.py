@@ -155,14 +155,19 @@ def add_mean_reg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--critic-layer-norm", action="store_true",
                    help="SAC with --backend sbx: layer normalisation after each hidden layer of the critic, which "
                    "keeps a critic's values from drifting over a long run (default: none)")
+    p.add_argument("--n-step", type=int, default=None, metavar="N",
+                   help="the critic's targets over N steps of the play (the rewards of N drops, then the critic; "
+                   "SB3's NStepReplayBuffer), so that what a drop costs a few drops later reaches its value sooner; "
+                   "SAC, TD3, TQC; not with a goal env (default: 1, the one-step target)")
     p.add_argument("--mean-reg-offset", action="store_true",
                    help="with --mean-reg and --actor-relative: penalise the actor's offset from its anchor (the aim "
                    "pulled toward the tip) rather than its anchored mean (the aim pulled toward the field's centre)")
 
 
-def sac_options(args: argparse.Namespace, actor_pairs: list[list[int]], backend: str, algo: str) -> None:
-    """``--mean-reg-offset`` checked against ``--mean-reg`` and the actor's pairs, ``--critic-layer-norm`` against
-    the learner: ``UsageError``."""
+def sac_options(args: argparse.Namespace, actor_pairs: list[list[int]], backend: str, algo: str,
+                goal_env: bool = False) -> None:
+    """``--mean-reg-offset`` checked against ``--mean-reg`` and the actor's pairs, ``--critic-layer-norm`` and
+    ``--n-step`` against the learner: ``UsageError``."""
     from agent import learners
 
     try:
@@ -170,6 +175,8 @@ def sac_options(args: argparse.Namespace, actor_pairs: list[list[int]], backend:
             learners.check_mean_reg_offset(args.mean_reg or 0.0, actor_pairs)
         if args.critic_layer_norm:
             learners.check_critic_layer_norm(backend, algo)
+        if args.n_step is not None:
+            learners.check_n_step(args.n_step, algo, goal_env)
     except ValueError as exc:
         raise UsageError(f"deepbuilder {args.cmd}: {exc}") from None
 

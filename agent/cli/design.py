@@ -41,7 +41,7 @@ def cmd_design(args: argparse.Namespace) -> int:
                          f"--out or add --force")
     if args.model is not None and not (Path(args.model) / "run.json").is_file() and not Path(args.model).is_file():
         raise UsageError(f"expected --model a deepbuilder train run folder or model.zip, got {args.model}")
-    for flag in ("resample_on_fail", "step_on_fail"):
+    for flag in ("resample_on_fail", "step_on_fail", "critic_select"):
         if getattr(args, flag) and args.model is None:
             raise UsageError(f"expected --{flag.replace('_', '-')} with --model (a trained policy), got it with the "
                              f"planner")
@@ -117,7 +117,15 @@ def _build(env: Any, args: argparse.Namespace, helpers: list[Any]) -> tuple[list
             import torch
 
             torch.manual_seed(args.seed)  # the sampled retries replay with the seed
-        policy = ModelPolicy(load_policy(args.model), resample_on_fail=args.resample_on_fail)
+        model = load_policy(args.model)
+        if args.critic_select:
+            from agent.critic_select import CriticSelect
+
+            try:
+                model = CriticSelect(model, seed=args.seed)
+            except TypeError as exc:
+                raise UsageError(f"deepbuilder design: {exc}") from None
+        policy = ModelPolicy(model, resample_on_fail=args.resample_on_fail)
         if args.step_on_fail:
             from agent.baselines import StepOnFail
 
@@ -206,6 +214,9 @@ def add_parser(sub: Any) -> None:
     d.add_argument("--step-on-fail", action="store_true", help="--model: after a print that printed nothing, the "
                    "policy's mean moved a cell of the field, then farther (a refused tool path is a matter of where "
                    "the print stands; on the held-out briefs it meets more than --resample-on-fail)")
+    d.add_argument("--critic-select", action="store_true", help="--model: each action chosen by the run's critic "
+                   "among the policy's mean and candidates near it (agent.critic_select: 64 at a spread of 0.1, "
+                   "refitted twice); with --step-on-fail on the held-out canopy it met more than either alone")
     d.add_argument("--seed", type=int, default=0, help="the scene's start (its initial blocks) and the planner's draws")
     d.add_argument("--population", type=int, default=8, help="cem: trial actions per round")
     d.add_argument("--iterations", type=int, default=2, help="cem: rounds per committed action")

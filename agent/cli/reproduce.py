@@ -69,6 +69,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         sac_actor_relative=actor_pairs,
         sac_mean_reg_offset=args.mean_reg_offset,
         sac_critic_layer_norm=args.critic_layer_norm,
+        n_step=args.n_step or 1,
         select_episodes=args.select_episodes,
         best_constant=args.best_constant,
         learning_rate=args.lr,

@@ -54,7 +54,7 @@ def cmd_train(args: argparse.Namespace) -> int:
                     f"expected --{name} {getattr(cfg, name)} (or none) to resume {run_dir}, got --{name} {given}"
                 )
         for flag, name in (("lr", "learning_rate"), ("gamma", "gamma"), ("batch_size", "batch_size"), ("tau", "tau"),
-                           ("mean_reg", "sac_mean_reg")):
+                           ("mean_reg", "sac_mean_reg"), ("n_step", "n_step")):
             given = getattr(args, flag)
             if given is not None and given != getattr(cfg, name):
                 raise SystemExit(f"expected --{flag.replace('_', '-')} {getattr(cfg, name)} (or none) to resume "
@@ -104,7 +104,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         check_buffer(args)
         pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))
         actor_pairs = actor_relative(args, backend, algo, args.env, env_kwargs(args))
-        sac_options(args, actor_pairs, backend, algo)
+        sac_options(args, actor_pairs, backend, algo, goal_env="Goal" in args.env or bool(args.her))
         kwargs = goal_kwargs(args, env_kwargs(args) if args.cluster else reachable(env_kwargs(args)))
         cfg = TrainConfig(
             algo=cast(Algo, algo),
@@ -139,6 +139,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             sac_actor_relative=actor_pairs,
             sac_mean_reg_offset=args.mean_reg_offset,
             sac_critic_layer_norm=args.critic_layer_norm,
+            n_step=args.n_step or 1,
             device=args.device,
             progress_bar=not args.no_progress,
         )

@@ -63,6 +63,7 @@ def test_a_bad_brief_is_exit_2_in_one_line(brief: str, message: str, tmp_path: P
 @pytest.mark.parametrize("flags, expected", [
     (["--resample-on-fail"], "expected --resample-on-fail with --model"),
     (["--step-on-fail"], "expected --step-on-fail with --model"),
+    (["--critic-select"], "expected --critic-select with --model"),
     (["--model", str(BRIEF), "--resample-on-fail", "--step-on-fail"], "expected one retry"),
 ])
 def test_a_retry_without_a_model_or_two_retries_are_exit_2(flags: list[str], expected: str, tmp_path: Path,

@@ -197,6 +197,13 @@ def test_goal_features_train_with_her_save_and_load(tmp_path: Path) -> None:
     assert main(["design", "column-low", "--model", str(run), "--step-on-fail", "--seed", "3", "--out",
                  str(tmp_path / "d3"), "--no-execute", "--config", json.dumps(CONFIG)]) in (0, 1)
     assert json.loads((tmp_path / "d3" / "plan.json").read_text())["actions"]
+    # each action chosen by the run's critic near its mean (agent.critic_select), stepped: the same plan twice
+    chosen = []
+    for name in ("d5", "d6"):
+        assert main(["design", "column-low", "--model", str(run), "--step-on-fail", "--critic-select", "--seed", "3",
+                     "--out", str(tmp_path / name), "--no-execute", "--config", json.dumps(CONFIG)]) in (0, 1)
+        chosen.append(json.loads((tmp_path / name / "plan.json").read_text())["actions"])
+    assert chosen[0] and chosen[0] == chosen[1]
     with pytest.raises(SystemExit) as exc:
         main(["design", "column-low", "--model", str(run), "--step-on-fail", "--resample-on-fail", "--out",
               str(tmp_path / "d4")])
