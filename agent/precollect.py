@@ -127,19 +127,35 @@ def collect_random(
     return data, figures
 
 
+def play_ends(data: Transitions, k: int) -> np.ndarray:
+    """``(n,)`` bool: where a play ends in ``data`` laid out ``k`` sessions to a row (as it was collected and as it
+    is added): terminated, or its next observation is not the observation of the same session's next row (a play
+    cut by its length, or rows that do not follow on), or the last row. What an n-step target must not sum across."""
+    n = (len(data) // k) * k
+    ends = np.asarray(data.terminated[:n], dtype=bool).copy()
+    follows = np.all(data.next_obs[:n - k] == data.obs[k:n], axis=tuple(range(1, data.obs.ndim)))
+    ends[:n - k] |= ~follows
+    ends[n - k:] = True
+    return ends
+
+
 def fill_replay_buffer(rb: ReplayBuffer, data: Transitions) -> int:
-    """Add the transitions to an SB3 replay buffer, ``rb.n_envs`` at a time; returns how many were added."""
+    """Add the transitions to an SB3 replay buffer, ``rb.n_envs`` at a time; returns how many were added. A play's
+    end that was not a termination (:func:`play_ends`) is added as SB3 adds a time limit's (done, and
+    ``TimeLimit.truncated``): one-step targets still bootstrap there, n-step ones stop."""
     k = rb.n_envs
     rows = len(data) // k
+    ends = play_ends(data, k)
     for r in range(rows):
         sl = slice(r * k, (r + 1) * k)
-        infos = [{"TimeLimit.truncated": False} for _ in range(k)]
+        term = np.asarray(data.terminated[sl], dtype=bool)
+        infos = [{"TimeLimit.truncated": bool(ends[r * k + i] and not term[i])} for i in range(k)]
         rb.add(
             data.obs[sl],
             data.next_obs[sl],
             data.actions[sl],
             data.rewards[sl],
-            data.terminated[sl].astype(np.float32),
+            ends[sl].astype(np.float32),
             infos,
         )
     return rows * k

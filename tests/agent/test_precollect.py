@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agent.precollect import Transitions, collect_random, fill_replay_buffer
+from agent.precollect import Transitions, collect_random, fill_replay_buffer, play_ends
 from agent.train import TrainConfig, build_model, train
 from agent.vec import make_vec_env
 
@@ -55,7 +55,14 @@ def test_fill_lands_every_transition_in_order(collected: tuple[Path, Transitions
     np.testing.assert_array_equal(rb.next_observations[:rows].reshape(-1, 144), data.next_obs)
     np.testing.assert_array_equal(rb.actions[:rows].reshape(-1, 6), data.actions)
     np.testing.assert_array_equal(rb.rewards[:rows].reshape(-1), data.rewards)
-    np.testing.assert_array_equal(rb.dones[:rows].reshape(-1), data.terminated.astype(np.float32))
+    # a one-step target's done (SB3: done and not a time limit) is the termination, as collected
+    one_step = rb.dones[:rows] * (1.0 - rb.timeouts[:rows])
+    np.testing.assert_array_equal(one_step.reshape(-1), data.terminated.astype(np.float32))
+    # every play's end is marked where an n-step target stops: 60 drops of one session are 3 plays of 20; read as
+    # two sessions' rows no row follows on from the last, so every one is an end (n-step falls back to one step)
+    ends = (rb.dones[:rows] > 0).reshape(-1)
+    np.testing.assert_array_equal(ends, play_ends(data, n_envs))
+    assert list(np.flatnonzero(ends)) == ([19, 39, 59] if n_envs == 1 else list(range(60)))
     assert not rb.observations[rows:].any()  # nothing else was added
 
 
