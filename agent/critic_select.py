@@ -90,7 +90,7 @@ class CriticSelect:
         mean = np.asarray(pol.scale_action(np.asarray(action, dtype=np.float32)), dtype=np.float64).reshape(-1)
         best, best_q = mean, float(critic_values(self.model, obs, mean[None].astype(np.float32))[0])
         first_q, mu, sd = best_q, mean.copy(), np.full_like(mean, self.sigma)
-        elites = max(1, int(round(ELITE_SHARE * self.candidates)))
+        elites = max(1, round(ELITE_SHARE * self.candidates))
         for _ in range(self.iterations):
             cands = np.clip(mu + sd * self.rng.standard_normal((self.candidates, mean.size)), -1.0, 1.0)
             q = critic_values(self.model, obs, cands.astype(np.float32))

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ import pytest
 from agent.cli import main
 
 
-def _buffer(run: Path):  # type: ignore[no-untyped-def]
+def _buffer(run: Path) -> tuple[Any, dict[str, Any]]:
     from stable_baselines3.common.buffers import NStepReplayBuffer
 
     from agent import learners
