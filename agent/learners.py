@@ -99,16 +99,14 @@ def check_critic_layer_norm(backend: str, algo: str) -> None:
                          f"backend {backend!r} and algo {algo!r}")
 
 
-def check_n_step(n: int, algo: str, goal_env: bool) -> None:
-    """Raise ``ValueError`` unless ``n`` >= 1 steps of targets fit the learner: an off-policy one (all here) and a
-    flat observation (SB3's ``NStepReplayBuffer`` has no Dict form, so no goal env, no HER)."""
+def check_n_step(n: int, goal_env: bool) -> None:
+    """Raise ``ValueError`` unless ``n`` >= 1 steps of targets fit the learner (every learner here is off-policy)
+    and its observation is flat (SB3's ``NStepReplayBuffer`` has no Dict form, so no goal env, no HER)."""
     if n < 1:
         raise ValueError(f"expected --n-step N >= 1 (1: the one-step target), got {n}")
     if n > 1 and goal_env:
         raise ValueError(f"expected --n-step 1 with a goal env (SB3's n-step buffer takes no Dict observation, so "
                          f"neither HER), got --n-step {n}")
-    if algo not in ALL_ALGOS:
-        raise ValueError(f"expected --n-step with one of {', '.join(ALL_ALGOS)}, got {algo!r}")
 
 
 def check_mean_reg_offset(mean_reg: float, actor_pairs: list[list[int]]) -> None:

@@ -245,7 +245,7 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
         common["replay_buffer_kwargs"] = {"n_sampled_goal": cfg.her_n_sampled_goal,
                                           "goal_selection_strategy": cfg.her_strategy}
     if cfg.n_step != 1:
-        learners.check_n_step(cfg.n_step, cfg.algo, isinstance(venv.observation_space, gym_spaces.Dict))
+        learners.check_n_step(cfg.n_step, isinstance(venv.observation_space, gym_spaces.Dict))
         common["n_steps"] = cfg.n_step
     if cfg.sac_target_entropy_per_dim is not None and cfg.algo != "td3":
         common["target_entropy"] = cfg.sac_target_entropy_per_dim * int(np.prod(venv.action_space.shape))

@@ -69,6 +69,13 @@ def main() -> None:
                     "model's critic among it and K candidates around it (agent.critic_select.CriticSelect)")
     ap.add_argument("--out", default="bench/results/brief_learners.json")
     args = ap.parse_args()
+    select: tuple[int, float, int] | None = None
+    try:
+        if args.critic_select:
+            k, sigma, its = args.critic_select.split(",")
+            select = (int(k), float(sigma), int(its))
+    except ValueError:
+        ap.error(f"expected --critic-select K,SIGMA,ITERS (e.g. 64,0.1,2), got {args.critic_select}")
     if args.step_on_fail and (args.stochastic or args.resample_on_fail):
         ap.error("expected one retry: --step-on-fail, --resample-on-fail or --stochastic, got more")
     arms = dict(a.split("=", 1) for a in args.arm)
@@ -89,9 +96,8 @@ def main() -> None:
                     if args.at is not None:
                         run = run / f"at_{args.at}"
                     model = load_policy(run)
-                    if args.critic_select:
-                        k, sig, its = args.critic_select.split(",")
-                        model = CriticSelect(model, int(k), float(sig), int(its), seed=seed)
+                    if select:
+                        model = CriticSelect(model, select[0], select[1], select[2], seed=seed)
                     policy: Any = ModelPolicy(model, name=label, deterministic=not args.stochastic,
                                               resample_on_fail=args.resample_on_fail)
                     if args.step_on_fail:

@@ -12,9 +12,9 @@ with the structure action and ``observe: heights+tip``), on held-out seeds:
    aiming at the tip is worth against the policy's own aim (``Q(tip) - Q(policy)``, in reward units, beside
    ``Q(policy)``). A flat landscape gives the actor no gradient toward precision.
 
-Distances are in field units (the action's and the tip observation's: half the field's extent is 1). sbx SAC / TQC
-and TQC runs (a JAX critic with ``qf_state``; TQC's quantiles averaged); another learner's (CrossQ's, whose
-critic needs its batch statistics) landscape is skipped (``-``).
+Distances are in field units (the action's and the tip observation's: half the field's extent is 1). The critic is
+read by :func:`agent.critic_select.critic_values` (sbx SAC / TD3 / TQC, TQC's quantiles averaged, and sb3's); a
+CrossQ run's landscape (its critic needs batch statistics) is skipped (``-``).
 
     .venv/bin/python bench/case_a_aim.py RUN [RUN ...] [--episodes 10] [--first-seed 100000] [--grid 41]
 """
@@ -49,18 +49,14 @@ def _oracle_parts(a: np.ndarray, obs: np.ndarray, mode: str, tip_at: int) -> np.
 
 
 def _q(model: Any, obs: np.ndarray, acts: np.ndarray) -> np.ndarray | None:
-    """The lower twin Q of ``acts : (n, 6)`` at ``obs``, or None for a learner without an sbx critic."""
-    pol = getattr(model, "policy", None)
-    if pol is None or not hasattr(pol, "qf_state"):
-        return None
+    """The lower twin Q of ``acts : (n, 6)`` at ``obs`` (:func:`agent.critic_select.critic_values`), or None for a
+    learner without a critic it reads."""
+    from agent.critic_select import critic_values
+
     try:
-        out = pol.qf.apply(pol.qf_state.params, np.repeat(obs[None], len(acts), 0), acts)
-    except Exception:
+        return critic_values(model, obs, np.asarray(acts, dtype=np.float32))
+    except TypeError:
         return None
-    q = np.asarray(out)
-    if q.ndim == 3:  # (critics, n, 1) or TQC's (critics, n, quantiles): the mean over the last axis
-        q = q.mean(axis=-1)
-    return q.min(axis=0).reshape(-1) if q.ndim > 1 else q.reshape(-1)
 
 
 def measure(run: Path, episodes: int, first_seed: int, grid: int) -> dict[str, Any]:

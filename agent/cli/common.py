@@ -176,7 +176,7 @@ def sac_options(args: argparse.Namespace, actor_pairs: list[list[int]], backend:
         if args.critic_layer_norm:
             learners.check_critic_layer_norm(backend, algo)
         if args.n_step is not None:
-            learners.check_n_step(args.n_step, algo, goal_env)
+            learners.check_n_step(args.n_step, goal_env)
     except ValueError as exc:
         raise UsageError(f"deepbuilder {args.cmd}: {exc}") from None
 

@@ -104,7 +104,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         check_buffer(args)
         pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))
         actor_pairs = actor_relative(args, backend, algo, args.env, env_kwargs(args))
-        sac_options(args, actor_pairs, backend, algo, goal_env="Goal" in args.env or bool(args.her))
+        sac_options(args, actor_pairs, backend, algo, goal_env="Goal" in str(args.env))
         kwargs = goal_kwargs(args, env_kwargs(args) if args.cluster else reachable(env_kwargs(args)))
         cfg = TrainConfig(
             algo=cast(Algo, algo),
