@@ -297,11 +297,15 @@ class BlockAimOracle(PrintOracle):
 class StackOracle:
     """Case A's scripted oracle with the structure-relative pose action and the tip observation (``--observe
     heights+tip``): every drop at the tallest stack's top (its x, y from the observation's tip), the least
-    clearance, the block turned as the stack's; the field's centre while there is no stack."""
+    clearance, the block turned as the stack's; the field's centre while there is no stack. ``values``: the env's
+    action values (6; 3 with ``straight_down``, where the lean and the yaw it holds at 0 are not part of the action)."""
 
     name = "oracle"
 
-    def __init__(self) -> None:
+    def __init__(self, values: int = 6) -> None:
+        if values not in (3, 6):
+            raise ValueError(f"expected 3 or 6 action values, got {values}")
+        self.values = values
         self.xy = np.zeros(2, dtype=np.float32)
 
     def reset(self, obs: np.ndarray, info: dict[str, Any]) -> None:
@@ -310,7 +314,7 @@ class StackOracle:
     def act(self, obs: np.ndarray) -> np.ndarray:
         if obs[-1] > 0:  # the tip's stack has blocks: its x, y as the action spans the field
             self.xy = np.asarray(obs[-4:-2], dtype=np.float32)
-        return np.array([self.xy[0], self.xy[1], -1.0, 0.0, 0.0, 0.0], dtype=np.float32)
+        return np.array([self.xy[0], self.xy[1], -1.0, 0.0, 0.0, 0.0][:self.values], dtype=np.float32)
 
     def after(self, info: dict[str, Any]) -> None:
         return None
@@ -360,7 +364,9 @@ def oracle_for(case: Case, env: Any) -> Policy | None:
     relative = config.get("action_mode") == "pose" and config.get("pose_height") == "structure"
     if relative and hasattr(base, "compute_reward"):  # the goal env: its goal, not the tallest stack
         return GoalStackOracle()
-    return StackOracle() if relative and getattr(base, "observe", "") == "heights+tip" else None
+    if not (relative and getattr(base, "observe", "") == "heights+tip"):
+        return None
+    return StackOracle(int(base.action_space.shape[0]))
 
 
 def play(env: Any, policy: Policy, seed: int) -> dict[str, Any]:

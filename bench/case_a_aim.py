@@ -39,9 +39,9 @@ MODES = ("none", "lean", "yaw", "lean+yaw", "xy", "xy+lean+yaw")
 
 def _oracle_parts(a: np.ndarray, obs: np.ndarray, mode: str, tip_at: int) -> np.ndarray:
     a = np.array(a, dtype=np.float32, copy=True)
-    if "lean" in mode:
+    if "lean" in mode and a.size == 6:  # a straight-down action (3 values) has neither lean nor yaw
         a[3:5] = 0.0
-    if "yaw" in mode:
+    if "yaw" in mode and a.size == 6:
         a[5] = 0.0
     if "xy" in mode:
         a[:2] = obs[tip_at:tip_at + 2]

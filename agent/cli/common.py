@@ -269,6 +269,10 @@ def env_args(p: argparse.ArgumentParser, default_env: str = MANAGER_ENV, case_op
                    help="case a: end a play as a success once the tallest stack has this many blocks (the robot's "
                    "reach is 11 with the structure action: every drop after it collides and is penalised) "
                    "(default: never, the paper's)")
+    g.add_argument("--straight-down", action="store_true", default=None,
+                   help="case a with a pose action (--action pose or structure): the action is x, y and the height "
+                   "(or clearance) alone; the block drops straight down and unturned (the lean and the yaw held at 0, "
+                   "as the oracle and the best constant hold them)")
     g.add_argument("--play-length", type=int, default=None, metavar="ACTIONS",
                    help="actions per play: case a's drops (the paper's 20), case b's prints (the paper's 30); fewer "
                    "with stacks already standing (--config '{\"initial_stacks\": [2, 3]}') make building on what "
@@ -375,6 +379,14 @@ def env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
             raise UsageError(f"expected --success-stack with case a (a stack of blocks), got case "
                              f"{cases.case_of(env_id).name}")
         kwargs["success_stack"] = args.success_stack
+    if getattr(args, "straight_down", None):
+        if cases.case_of(env_id) is not cases.CASE_A:
+            raise UsageError(f"expected --straight-down with case a (a block dropped), got case "
+                             f"{cases.case_of(env_id).name}")
+        if config.get("action_mode") != "pose":
+            raise UsageError("expected --straight-down with a pose action, got the joint action: add --action "
+                             "structure (or pose)")
+        kwargs["straight_down"] = True
     if getattr(args, "play_length", None) is not None:
         if not 1 <= args.play_length <= 1000:
             raise UsageError(f"expected --play-length between 1 and 1000 actions, got {args.play_length}")

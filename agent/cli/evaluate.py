@@ -27,6 +27,7 @@ _RUN_FIXED: tuple[tuple[str, Any], ...] = (
     ("--config", lambda a: json.loads(a.config) != {} if a.config.strip().startswith("{") else True),
     ("--action", lambda a: a.action is not None),
     ("--observe", lambda a: a.observe is not None),
+    ("--straight-down", lambda a: bool(a.straight_down)),
     ("--reward", lambda a: a.reward is not None),
     ("--obs-noise", lambda a: a.obs_noise is not None),
     ("--screenshots", lambda a: a.screenshots),

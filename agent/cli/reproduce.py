@@ -59,7 +59,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         eval_every=args.eval_every, eval_episodes=args.eval_episodes, random_episodes=args.random_episodes,
         env_id=args.env,
         env_kwargs=reachable(env_kwargs(args)) if args.env != case.local_env or config or args.reward or args.action
-        or args.observe or args.aim or args.success_stack is not None or args.play_length is not None else {},
+        or args.observe or args.aim or args.success_stack is not None or args.play_length is not None
+        or args.straight_down else {},
         jobs=args.jobs,
         buffer_per_seed=args.buffer_per_seed,
         sac_ent_coef=args.ent_coef,

@@ -1,6 +1,10 @@
 """The block stacking env (case study A): a UR10 drops up to 20 blocks to build a tower.
 
-* Action: 6 joint values in [-1, 1] (the scene maps them to angles: axes 1-2 +-90 deg, 3-6 +-180 deg).
+* Action: 6 joint values in [-1, 1] (the scene maps them to angles: axes 1-2 +-90 deg, 3-6 +-180 deg), or the
+  pose action's 6 (the scene config's ``action_mode``). ``straight_down=True`` (pose actions only) keeps the first
+  three -- x, y and the height (or, with ``pose_height="structure"``, the held block's clearance) -- and drops the
+  block straight down and unturned: the lean and the yaw are 0, which the scripted oracle and the best constant hold
+  anyway, so that a learner does not have to learn them (:data:`STRAIGHT_DOWN_VALUES`).
 * Observation: the 12 x 12 height field of the play field, divided by ``height_scale_m`` and
   flattened to 144 values, plus Gaussian noise of ``obs_noise_std`` (the paper adds noise to the
   state against over-fitting to the empty table; noise comes from the env's seeded RNG). ``observe="heights+tip"``
@@ -41,6 +45,10 @@ OBS_LOW, OBS_HIGH = -1.0, 2.0
 OBSERVATIONS = scene_api.OBSERVATIONS
 #: values the tip adds: x, y (over the field, [-1, 1]), height, blocks
 TIP_VALUES = 4
+#: the scene's action values
+ACTION_VALUES = 6
+#: the action values with ``straight_down``: x, y, the height or clearance (the lean and the yaw held at 0)
+STRAIGHT_DOWN_VALUES = 3
 
 
 class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -66,8 +74,12 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         scene: str = scene_api.SCENE,
         observe: str = "heights",
         success_stack: int | None = None,
+        straight_down: bool = False,
     ) -> None:
         super().__init__()
+        if straight_down and (config or {}).get("action_mode") != "pose":
+            raise ValueError("expected the pose action (config action_mode 'pose') with straight_down, got action_mode "
+                             f"{(config or {}).get('action_mode', 'joints')!r}")
         if observe not in OBSERVATIONS:
             raise ValueError(f"expected observe one of {list(OBSERVATIONS)}, got {observe!r}")
         if max_drops < 1:
@@ -80,6 +92,8 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         #: paper's). At the robot's reach every further drop collides and is penalised, so that without it the
         #: reward prefers a lower stack with fewer collisions (bench/case_a_noise.py)
         self.success_stack = success_stack
+        #: the action is x, y and the height or clearance; the lean and the yaw are 0
+        self.straight_down = bool(straight_down)
         self.session = session or f"agent-{id(self):x}"
         if backend == "http":
             self.backend: Backend = HttpBackend(
@@ -110,7 +124,8 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._field_half = 0.5 * np.asarray(cfg.get(scene_api.FIELD_SIZE_KEY, scene_api.FIELD_SIZE_M), dtype=float)
         n = scene_api.GRID[0] * scene_api.GRID[1] + (TIP_VALUES if observe == "heights+tip" else 0)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, shape=(n,), dtype=np.float32)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+        n_act = STRAIGHT_DOWN_VALUES if self.straight_down else ACTION_VALUES
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
         self._needs_open = True
         self._drops = 0
         self._obs = np.zeros(n, dtype=np.float32)
@@ -158,10 +173,12 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (6,):
-            raise InvalidAction(f"expected 6 joint values, got shape {np.shape(action)}")
+        if a.shape != self.action_space.shape:
+            raise InvalidAction(f"expected {self.action_space.shape[0]} action values, got shape {np.shape(action)}")
         if not np.all(np.isfinite(a)):
-            raise InvalidAction(f"expected finite joint values, got {a.tolist()}")
+            raise InvalidAction(f"expected finite action values, got {a.tolist()}")
+        if self.straight_down:
+            a = np.concatenate([a, np.zeros(ACTION_VALUES - STRAIGHT_DOWN_VALUES)])
         self._drops += 1
         content, abandoned, rtt = self._call_step(scene_api.STEP_COMMAND, {scene_api.ACTION_ARG: a.tolist()},
                                                   "drops")

@@ -180,7 +180,7 @@ def test_bad_actions(env_id: str, env_kwargs: Any) -> None:
     env = cast(BlockStackingEnv, gym.make(env_id, **env_kwargs(env_id, f"bad-{env_id.split('/')[1]}")).unwrapped)
     try:
         env.reset(seed=1)
-        with pytest.raises(ValueError, match="6 joint values"):
+        with pytest.raises(ValueError, match="6 action values"):
             env.step(np.zeros(5, dtype=np.float32))
         with pytest.raises(ValueError, match="finite"):
             env.step(np.array([0, 0, np.nan, 0, 0, 0], dtype=np.float32))
