@@ -99,6 +99,22 @@ def check_critic_layer_norm(backend: str, algo: str) -> None:
                          f"backend {backend!r} and algo {algo!r}")
 
 
+#: the learners whose policy takes ``n_critics`` (sbx's and SB3's SAC, TD3 and TQC)
+N_CRITICS_ALGOS = ("sac", "td3", "tqc")
+#: the most critics a run may ask for (each one a network of the critic's size, updated every gradient step)
+MAX_CRITICS = 20
+
+
+def check_n_critics(n: int, algo: str) -> None:
+    """Raise ``ValueError`` unless ``n`` critics (2 to :data:`MAX_CRITICS`) fit ``algo`` (one whose target and
+    actor take the least of its critics: :data:`N_CRITICS_ALGOS`)."""
+    if algo not in N_CRITICS_ALGOS:
+        raise ValueError(f"expected algo {' or '.join(N_CRITICS_ALGOS)} with --n-critics (their policies take "
+                         f"n_critics), got {algo!r}")
+    if not 2 <= n <= MAX_CRITICS:
+        raise ValueError(f"expected --n-critics between 2 and {MAX_CRITICS}, got {n}")
+
+
 def check_n_step(n: int, goal_env: bool) -> None:
     """Raise ``ValueError`` unless ``n`` >= 1 steps of targets fit the learner (every learner here is off-policy)
     and its observation is flat (SB3's ``NStepReplayBuffer`` has no Dict form, so no goal env, no HER)."""

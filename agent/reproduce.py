@@ -91,6 +91,8 @@ class ReproduceConfig:
     sac_mean_reg_offset: bool = False
     #: SAC's (sbx) critic with layer normalisation (TrainConfig.sac_critic_layer_norm)
     sac_critic_layer_norm: bool = False
+    #: SAC / TD3 / TQC: their critics (TrainConfig.n_critics)
+    n_critics: int = 2
     #: the critic's n-step targets (TrainConfig.n_step; 1: one step)
     n_step: int = 1
     #: episodes on the validation seeds at every evaluation, for checkpoint selection (0: none)
@@ -276,7 +278,7 @@ def train_one(cfg: ReproduceConfig, algo: str, seed: int) -> str:
                      sac_actor_relative=cfg.sac_actor_relative if algo == "sac" else [],
                      sac_mean_reg_offset=cfg.sac_mean_reg_offset and algo == "sac",
                      sac_critic_layer_norm=cfg.sac_critic_layer_norm and algo == "sac", n_step=cfg.n_step,
-                     sac_gradient_steps_per_action=cfg.sac_gradient_steps_per_action)
+                     n_critics=cfg.n_critics, sac_gradient_steps_per_action=cfg.sac_gradient_steps_per_action)
     if start < cfg.plays:
         if start == 0 and (0 not in done or (cfg.select_episodes > 0 and 0 not in read_evals(rd / "select.csv"))):
             # the learner before any update: what the pre-collected plays alone give (the curve's first point)

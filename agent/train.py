@@ -130,6 +130,9 @@ class TrainConfig:
     #: r_t + g r_t+1 + ... + g^(n-1) r_t+n-1 + g^n Q, cut at the play's end); 1: the one-step target. Not with a goal
     #: env's Dict observation (HER)
     n_step: int = 1
+    #: SAC / TD3 / TQC: critics whose least value is the target and the actor's objective (sbx's and SB3's
+    #: ``n_critics``); 2: their default, the twin critics
+    n_critics: int = 2
     td3_action_noise: float = 0.1
     td3_policy_delay: int = 2
     td3_target_policy_noise: float = 0.2
@@ -230,6 +233,9 @@ def build_model(cfg: TrainConfig, venv: Any, pre_transitions: int = 0) -> OffPol
     if cfg.sac_critic_layer_norm:
         learners.check_critic_layer_norm(cfg.backend, cfg.algo)
         common["policy_kwargs"]["layer_norm"] = True
+    if cfg.n_critics != 2:
+        learners.check_n_critics(cfg.n_critics, cfg.algo)
+        common["policy_kwargs"]["n_critics"] = cfg.n_critics
     policy: Any = "MlpPolicy"
     if isinstance(venv.observation_space, gym_spaces.Dict):  # a goal env: observation and goals side by side
         policy = "MultiInputPolicy"

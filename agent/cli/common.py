@@ -155,6 +155,11 @@ def add_mean_reg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--critic-layer-norm", action="store_true",
                    help="SAC with --backend sbx: layer normalisation after each hidden layer of the critic, which "
                    "keeps a critic's values from drifting over a long run (default: none)")
+    p.add_argument("--n-critics", type=int, default=None, metavar="N",
+                   help="SAC, TD3 or TQC: N critics instead of 2, their least value the target and the actor's "
+                   "objective (sbx's and SB3's n_critics), so that where the critics disagree -- actions far from "
+                   "any the run has tried -- the value is low rather than an extrapolation the actor chases "
+                   "(default: 2)")
     p.add_argument("--n-step", type=int, default=None, metavar="N",
                    help="the critic's targets over N steps of the play (the rewards of N drops, then the critic; "
                    "SB3's NStepReplayBuffer), so that what a drop costs a few drops later reaches its value sooner; "
@@ -166,8 +171,8 @@ def add_mean_reg(p: argparse.ArgumentParser) -> None:
 
 def sac_options(args: argparse.Namespace, actor_pairs: list[list[int]], backend: str, algo: str,
                 goal_env: bool = False) -> None:
-    """``--mean-reg-offset`` checked against ``--mean-reg`` and the actor's pairs, ``--critic-layer-norm`` and
-    ``--n-step`` against the learner: ``UsageError``."""
+    """``--mean-reg-offset`` checked against ``--mean-reg`` and the actor's pairs, ``--critic-layer-norm``,
+    ``--n-step`` and ``--n-critics`` against the learner: ``UsageError``."""
     from agent import learners
 
     try:
@@ -177,6 +182,8 @@ def sac_options(args: argparse.Namespace, actor_pairs: list[list[int]], backend:
             learners.check_critic_layer_norm(backend, algo)
         if args.n_step is not None:
             learners.check_n_step(args.n_step, goal_env)
+        if args.n_critics is not None:
+            learners.check_n_critics(args.n_critics, algo)
     except ValueError as exc:
         raise UsageError(f"deepbuilder {args.cmd}: {exc}") from None
 

@@ -52,6 +52,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     pairs = critic_relative(args, args.backend, "sac", args.env, env_kwargs(args)) if "sac" in args.algos else []
     actor_pairs = actor_relative(args, args.backend, "sac", args.env, env_kwargs(args)) if "sac" in args.algos else []
     sac_options(args, actor_pairs, args.backend, "sac" if "sac" in args.algos else args.algos[0])
+    for algo in args.algos if args.n_critics is not None else ():  # every learner of the plan takes them
+        try:
+            learners.check_n_critics(args.n_critics, algo)
+        except ValueError as exc:
+            raise UsageError(f"deepbuilder reproduce: {exc}") from None
     cfg = ReproduceConfig(
         out=args.out or f"runs/reproduce-{args.case}", seeds=args.seeds, first_seed=args.first_seed,
         algos=list(args.algos), backend=args.backend, plays=args.plays,
@@ -71,6 +76,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         sac_mean_reg_offset=args.mean_reg_offset,
         sac_critic_layer_norm=args.critic_layer_norm,
         n_step=args.n_step or 1,
+        n_critics=args.n_critics or 2,
         select_episodes=args.select_episodes,
         best_constant=args.best_constant,
         learning_rate=args.lr,

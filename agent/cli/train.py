@@ -54,7 +54,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                     f"expected --{name} {getattr(cfg, name)} (or none) to resume {run_dir}, got --{name} {given}"
                 )
         for flag, name in (("lr", "learning_rate"), ("gamma", "gamma"), ("batch_size", "batch_size"), ("tau", "tau"),
-                           ("mean_reg", "sac_mean_reg"), ("n_step", "n_step")):
+                           ("mean_reg", "sac_mean_reg"), ("n_step", "n_step"),
+                           ("n_critics", "n_critics")):
             given = getattr(args, flag)
             if given is not None and given != getattr(cfg, name):
                 raise SystemExit(f"expected --{flag.replace('_', '-')} {getattr(cfg, name)} (or none) to resume "
@@ -140,6 +141,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             sac_mean_reg_offset=args.mean_reg_offset,
             sac_critic_layer_norm=args.critic_layer_norm,
             n_step=args.n_step or 1,
+            n_critics=args.n_critics or 2,
             device=args.device,
             progress_bar=not args.no_progress,
         )

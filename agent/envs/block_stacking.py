@@ -173,8 +173,9 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != self.action_space.shape:
-            raise InvalidAction(f"expected {self.action_space.shape[0]} action values, got shape {np.shape(action)}")
+        n_act = STRAIGHT_DOWN_VALUES if self.straight_down else ACTION_VALUES
+        if a.shape != (n_act,):
+            raise InvalidAction(f"expected {n_act} action values, got shape {np.shape(action)}")
         if not np.all(np.isfinite(a)):
             raise InvalidAction(f"expected finite action values, got {a.tolist()}")
         if self.straight_down:

@@ -23,10 +23,10 @@ DROPS = np.array([[0.3, -0.2, -1.0], [0.3, -0.2, -1.0], [0.31, -0.21, -0.9], [-0
                   [0.3, -0.2, -1.0]], dtype=np.float32)
 
 
-def _env(straight_down: bool, session: str, **kwargs: object) -> BlockStackingEnv:
+def _env(straight_down: bool, session: str) -> BlockStackingEnv:
     return cast(BlockStackingEnv, gym.make("deepbuilder/BlockStackingLocal-v0", observe="heights+tip",
                                            obs_noise_std=0.0, session=session, config=dict(STRUCTURE),
-                                           straight_down=straight_down, **kwargs).unwrapped)
+                                           straight_down=straight_down).unwrapped)
 
 
 def test_three_values_play_as_six_with_no_lean_and_no_yaw() -> None:
@@ -59,7 +59,7 @@ def test_the_env_checkers_pass_and_bad_shapes_are_refused() -> None:
             env.step(np.zeros(6, dtype=np.float32))
     finally:
         env.close()
-    with pytest.raises(ValueError, match="expected the pose action .* got action_mode 'joints'"):
+    with pytest.raises(ValueError, match=r"expected the pose action .* got action_mode 'joints'"):
         BlockStackingEnv(backend="local", straight_down=True)
 
 
