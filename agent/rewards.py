@@ -19,6 +19,7 @@ The scene measures; the client decides what is good. :func:`shaped_reward` turns
   (``height_grew``). Blocks off the field or on the block source never grow a tower in either measure.
   ``growth_per_level`` (0 in the paper) adds that much per level of the stack above the first, so that a block
   on a tall stack pays more than one on the table (the ``stack`` preset: 0.35).
+* ``spare_drops`` (off in the paper, which has no success): see :func:`spare_drops_bonus`.
 * ``collapse_refund`` (off in the paper): when the tallest stack lost levels, the step also gives back the growth
   those levels earned (``growth`` plus their level's ``growth_per_level``), so that a stack earns its growth once
   per level held, not once per time built. Without it a learner games the growth term: SAC with the tip
@@ -79,6 +80,10 @@ class RewardParams:
     growth_per_level: float = 0.0
     #: levels the tallest stack lost give back the growth they earned (False: the paper)
     collapse_refund: bool = False
+    #: at a success (the env's ``success_stack``), pay for each drop the play has left what a drop's shaping pays at
+    #: most without growth (``prox_max + ctrl_max``), so that ending the play early never pays less than spending
+    #: the spare drops elsewhere (False: nothing; the env adds it, :func:`spare_drops_bonus`)
+    spare_drops: bool = False
 
 
 PAPER = RewardParams()
@@ -123,6 +128,8 @@ class RewardTerms:
     control: float = 0.0
     stuck: float = 0.0
     growth: float = 0.0
+    #: at a success, what the drops left would have paid at most (:attr:`RewardParams.spare_drops`)
+    spare: float = 0.0
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -169,6 +176,18 @@ def shaped_reward(info: StepInfo, p: RewardParams = PAPER) -> RewardTerms:
     return RewardTerms(
         total=total, proximity=prox, collapse=collapse, control=ctrl, stuck=stuck, growth=growth
     )
+
+
+def spare_drops_bonus(drops_left: int, p: RewardParams = PAPER) -> float:
+    """What a success with ``drops_left`` drops of the play to go pays with ``p.spare_drops`` (0 without): the most
+    that many drops could earn by the shaping without growth. Without it a play that ends at its success
+    (``success_stack``) forgoes what its spare drops would earn elsewhere on the field -- up to 0.3 each --
+    so that stacking 10 blocks, dropping the spare ones beside the stack and finishing last out-earns finishing
+    now (1.2 + 0.99^9 * 4.5 against 4.5 with 9 drops to spare), and a learner's critic ranks a drop off the stack
+    first (``bench/case_a_trace.py``)."""
+    if drops_left < 0:
+        raise ValueError(f"expected drops_left >= 0, got {drops_left}")
+    return float(drops_left) * (p.prox_max + p.ctrl_max) if p.spare_drops else 0.0
 
 
 def level_growth(low: int, high: int, p: RewardParams = PAPER) -> float:

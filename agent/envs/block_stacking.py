@@ -25,6 +25,7 @@ reward function, the env composes them.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from pathlib import Path
@@ -37,7 +38,7 @@ from gymnasium import spaces
 from agent.envs import scene_api
 from agent.envs.backends import Backend, HttpBackend, LocalBackend
 from agent.errors import InstanceRestarted, InvalidAction, WorkerFault
-from agent.rewards import RewardFn, make_reward_fn, reward_params
+from agent.rewards import RewardFn, RewardParams, make_reward_fn, reward_params, spare_drops_bonus
 
 logger = logging.getLogger(__name__)
 
@@ -113,6 +114,11 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self.max_drops = max_drops
         self.obs_noise_std = float(obs_noise_std)
         self.height_scale_m = float(height_scale_m)
+        #: the reward's constants (None with a ``reward_fn`` of the caller's: no spare-drops bonus then)
+        self.reward_params: RewardParams | None = None if reward_fn else reward_params(reward)
+        if self.reward_params is not None and self.reward_params.spare_drops and success_stack is None:
+            raise ValueError("expected a success_stack with the reward's spare_drops (it pays at a success), got "
+                             "none")
         self.reward_fn: RewardFn = reward_fn or make_reward_fn(reward_params(reward))
         self.reset_retries = reset_retries
         self.retry_pause_s = retry_pause_s
@@ -188,6 +194,10 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         step = scene_api.parse_step(content)
         self._add_timings(step.timings, rtt)
         terms = self.reward_fn(step)
+        terminated = self.success_stack is not None and step.stack_blocks >= self.success_stack
+        if terminated and self.reward_params is not None and self.reward_params.spare_drops:
+            spare = spare_drops_bonus(self.max_drops - self._drops, self.reward_params)
+            terms = dataclasses.replace(terms, total=terms.total + spare, spare=spare)
         self._obs = self._observe(step.height_field, step.tower_tip, step.stack_blocks)
         self._play["return"] += terms.total
         self._play["collisions"] += int(step.collided)
@@ -198,7 +208,6 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         del info["timings"]  # wall-clock figures differ run to run; see ``last_timings``
         info["reward_terms"] = terms.as_dict()
         info["instance_restarted"] = False
-        terminated = self.success_stack is not None and step.stack_blocks >= self.success_stack
         truncated = not terminated and self._drops >= self.max_drops
         info["success"] = bool(terminated)
         if terminated or truncated:
