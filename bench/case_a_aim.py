@@ -59,20 +59,31 @@ def _q(model: Any, obs: np.ndarray, acts: np.ndarray) -> np.ndarray | None:
         return None
 
 
-def measure(run: Path, episodes: int, first_seed: int, grid: int) -> dict[str, Any]:
-    import gymnasium as gym
-
+def load_tip_run(run: Path, script: str) -> tuple[dict[str, Any], Any, int]:
+    """A case A run with the tip observation (the case A probes' common start): its run.json, its latest model and
+    where the tip's x, y start in the observation; ``SystemExit`` naming ``script`` for another run."""
     import agent.envs  # noqa: F401  (registers the env ids)
     from agent.envs import scene_api
     from agent.evaluate import load_policy
 
     cfg = json.loads((run / "run.json").read_text())
     if cfg["env_kwargs"].get("observe") != "heights+tip":
-        raise SystemExit(f"case_a_aim: expected a case A run with observe heights+tip, got {cfg['env_kwargs']}")
-    model = load_policy(run)
-    tip_at = scene_api.GRID[0] * scene_api.GRID[1]
+        raise SystemExit(f"{script}: expected a case A run with observe heights+tip, got {cfg['env_kwargs']}")
+    return cfg, load_policy(run), scene_api.GRID[0] * scene_api.GRID[1]
+
+
+def xy_grid(grid: int) -> tuple[np.ndarray, np.ndarray]:
+    """The x and y values ``(grid**2,)`` of a ``grid`` x ``grid`` grid over the field (action units, [-1, 1])."""
     g = np.linspace(-1.0, 1.0, grid)
-    gx, gy = (v.ravel() for v in np.meshgrid(g, g, indexing="ij"))
+    gx, gy = np.meshgrid(g, g, indexing="ij")
+    return gx.ravel(), gy.ravel()
+
+
+def measure(run: Path, episodes: int, first_seed: int, grid: int) -> dict[str, Any]:
+    import gymnasium as gym
+
+    cfg, model, tip_at = load_tip_run(run, "case_a_aim")
+    gx, gy = xy_grid(grid)
     env = gym.make(cfg["env_id"], **cfg["env_kwargs"])
     finals: dict[str, list[int]] = {m: [] for m in MODES}
     land: list[dict[str, float]] = []

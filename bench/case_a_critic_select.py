@@ -17,7 +17,6 @@ on held-out seeds:
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -29,7 +28,7 @@ for p in (HERE, HERE.parent):
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from case_a_aim import _oracle_parts  # noqa: E402  (bench/ on the path)
+from case_a_aim import _oracle_parts, load_tip_run  # noqa: E402  (bench/ on the path)
 
 
 def _parse(text: str) -> tuple[int, float, int]:
@@ -44,21 +43,14 @@ def measure(run: Path, episodes: int, oracle_episodes: int, selects: list[tuple[
             first_seed: int) -> dict[str, Any]:
     import gymnasium as gym
 
-    import agent.envs  # noqa: F401  (registration)
     from agent.critic_select import CriticSelect, critic_values
-    from agent.envs import scene_api
-    from agent.evaluate import evaluate, load_policy
+    from agent.evaluate import evaluate
 
-    cfg = json.loads((run / "run.json").read_text())
-    if cfg["env_kwargs"].get("observe") != "heights+tip":
-        raise SystemExit(f"case_a_critic_select: expected a case A run with observe heights+tip, got "
-                         f"{cfg['env_kwargs']}")
-    model = load_policy(run)
+    cfg, model, tip_at = load_tip_run(run, "case_a_critic_select")
     out: dict[str, Any] = {"run": str(run), "finals": {}}
     for label, policy in [("mean", model), *((",".join(map(str, s)), CriticSelect(model, *s)) for s in selects)]:
         r = evaluate(policy, cfg["env_id"], cfg["env_kwargs"], episodes=episodes, seed=first_seed)
         out["finals"][label] = float(r["summary"]["mean_final_stack_blocks"])
-    tip_at = scene_api.GRID[0] * scene_api.GRID[1]
     chooser = CriticSelect(model, *selects[0])
     env = gym.make(cfg["env_id"], **cfg["env_kwargs"])
     qs = []

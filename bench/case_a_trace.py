@@ -13,34 +13,28 @@ was building shows here as a jump in the distance; a critic that lures it as a g
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+HERE = Path(__file__).resolve().parent
+for p in (HERE, HERE.parent):
+    if str(p) not in sys.path:
+        sys.path.insert(0, str(p))
+
+from case_a_aim import load_tip_run, xy_grid  # noqa: E402  (bench/ on the path)
 
 
 def trace(run: Path, episodes: int, first_seed: int, grid: int) -> list[str]:
     import gymnasium as gym
 
-    import agent.envs  # noqa: F401  (registers the env ids)
     from agent.critic_select import critic_values
-    from agent.envs import scene_api
     from agent.envs.block_stacking import BlockStackingEnv
-    from agent.evaluate import load_policy
 
-    cfg = json.loads((run / "run.json").read_text())
-    if cfg["env_kwargs"].get("observe") != "heights+tip":
-        raise SystemExit(f"case_a_trace: expected a case A run with observe heights+tip, got {cfg['env_kwargs']}")
-    model = load_policy(run)
-    tip_at = scene_api.GRID[0] * scene_api.GRID[1]
-    g = np.linspace(-1.0, 1.0, grid)
-    gx, gy = (v.ravel() for v in np.meshgrid(g, g, indexing="ij"))
+    cfg, model, tip_at = load_tip_run(run, "case_a_trace")
+    gx, gy = xy_grid(grid)
     env = gym.make(cfg["env_id"], **cfg["env_kwargs"])
     max_drops = env.unwrapped.max_drops if isinstance(env.unwrapped, BlockStackingEnv) else 20
     lines = [f"# {' '.join(['bench/case_a_trace.py', str(run), '--episodes', str(episodes)])}", "",

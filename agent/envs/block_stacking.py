@@ -114,12 +114,13 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self.max_drops = max_drops
         self.obs_noise_std = float(obs_noise_std)
         self.height_scale_m = float(height_scale_m)
-        #: the reward's constants (None with a ``reward_fn`` of the caller's: no spare-drops bonus then)
-        self.reward_params: RewardParams | None = None if reward_fn else reward_params(reward)
-        if self.reward_params is not None and self.reward_params.spare_drops and success_stack is None:
+        params = None if reward_fn else reward_params(reward)
+        if params is not None and params.spare_drops and success_stack is None:
             raise ValueError("expected a success_stack with the reward's spare_drops (it pays at a success), got "
                              "none")
-        self.reward_fn: RewardFn = reward_fn or make_reward_fn(reward_params(reward))
+        #: the reward's constants (None with a ``reward_fn`` of the caller's: no spare-drops bonus then)
+        self.reward_params: RewardParams | None = params
+        self.reward_fn: RewardFn = reward_fn or make_reward_fn(params or reward_params(reward))
         self.reset_retries = reset_retries
         self.retry_pause_s = retry_pause_s
         self.observe = observe
@@ -130,8 +131,9 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
         self._field_half = 0.5 * np.asarray(cfg.get(scene_api.FIELD_SIZE_KEY, scene_api.FIELD_SIZE_M), dtype=float)
         n = scene_api.GRID[0] * scene_api.GRID[1] + (TIP_VALUES if observe == "heights+tip" else 0)
         self.observation_space = spaces.Box(OBS_LOW, OBS_HIGH, shape=(n,), dtype=np.float32)
-        n_act = STRAIGHT_DOWN_VALUES if self.straight_down else ACTION_VALUES
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(n_act,), dtype=np.float32)
+        #: the action's values (``ACTION_VALUES``; ``STRAIGHT_DOWN_VALUES`` with ``straight_down``)
+        self.action_values = STRAIGHT_DOWN_VALUES if self.straight_down else ACTION_VALUES
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(self.action_values,), dtype=np.float32)
         self._needs_open = True
         self._drops = 0
         self._obs = np.zeros(n, dtype=np.float32)
@@ -179,9 +181,8 @@ class BlockStackingEnv(gym.Env[np.ndarray, np.ndarray]):
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = np.asarray(action, dtype=np.float64).reshape(-1)
-        n_act = STRAIGHT_DOWN_VALUES if self.straight_down else ACTION_VALUES
-        if a.shape != (n_act,):
-            raise InvalidAction(f"expected {n_act} action values, got shape {np.shape(action)}")
+        if a.shape != (self.action_values,):
+            raise InvalidAction(f"expected {self.action_values} action values, got shape {np.shape(action)}")
         if not np.all(np.isfinite(a)):
             raise InvalidAction(f"expected finite action values, got {a.tolist()}")
         if self.straight_down:
