@@ -35,3 +35,9 @@ class BadEpisodes(InvalidInput, ValueError):
     """A file of a goal env's episodes (``agent.demos``) that is not one, or does not fit the learner's env."""
 
     code = "bad_episodes"
+
+
+class UnknownPlan(InvalidInput, ValueError):
+    """A ``--plan`` name that no named plan of the case has (:mod:`agent.plans`)."""
+
+    code = "unknown_plan"

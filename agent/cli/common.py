@@ -146,6 +146,30 @@ def add_target_entropy(p: argparse.ArgumentParser) -> None:
                    "SB3's -1; lower, e.g. -3, keeps the policy narrower, as placing on a block or a stack needs)")
 
 
+def add_plan(p: argparse.ArgumentParser) -> None:
+    """``--plan`` (train and reproduce): a named plan's flags first (:mod:`agent.plans`; ``deepbuilder plans``)."""
+    from agent.plans import PLANS
+
+    names = ", ".join(f"{name} (case {case})" for case, name in PLANS)
+    p.add_argument("--plan", default=None, metavar="NAME",
+                   help=f"start from a named plan's settings, what a figure of bench/RESULTS.md was measured with: "
+                   f"{names}; every flag given besides overrides the plan's value (deepbuilder plans lists their "
+                   f"flags) (default: none, the paper's settings)")
+
+
+def add_replay_ratio(p: argparse.ArgumentParser) -> None:
+    """``--gradient-steps-per-action`` (train and reproduce): SAC's (TQC's, CrossQ's) replay ratio."""
+    p.add_argument("--gradient-steps-per-action", type=float, default=None, metavar="RATIO",
+                   help="SAC/TQC/CrossQ gradient steps per action, the replay ratio (default: the case's, 1; lower, "
+                   "e.g. 0.25, updates the critic less often on the same data)")
+
+
+def check_replay_ratio(ratio: float | None) -> None:
+    """``--gradient-steps-per-action`` in (0, 20]: ``SystemExit`` (a one-line error) otherwise."""
+    if ratio is not None and not 0 < ratio <= 20:
+        raise SystemExit(f"expected --gradient-steps-per-action in (0, 20], got {ratio}")
+
+
 def add_mean_reg(p: argparse.ArgumentParser) -> None:
     """``--mean-reg`` (train and reproduce): SAC's (sbx) pre-tanh mean penalised in the actor loss."""
     p.add_argument("--mean-reg", type=float, default=None, metavar="COEF",

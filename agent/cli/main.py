@@ -24,11 +24,15 @@ by default (a benchmark). Ctrl-C in ``train`` saves a checkpoint and says how to
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 
-from agent.cli import cae, cluster, design, evaluate, execute, reproduce, train
+from agent import cases
+from agent.cli import cae, cluster, design, evaluate, execute, plans, reproduce, train
 from agent.cli.common import Formatter, UsageError, resolve_env
 from services.logging import configure_logging
+
+log = logging.getLogger(__name__)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,6 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     cae.add_parser(sub)
     execute.add_parser(sub)
     design.add_parser(sub)
+    plans.add_parser(sub)
     cluster.add_cluster_command(sub)
     return parser
 
@@ -51,8 +56,11 @@ def main(argv: list[str] | None = None) -> int:
     """Run one command. A mistake the user can fix (every ``SystemExit`` with a message) is printed as one line
     to stderr, ``deepbuilder CMD: ...``, and ends with status 2, without a traceback (:class:`UsageError`)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
     try:
+        if getattr(args, "plan", None) is not None:
+            args = _with_plan(parser, argv, args)
         return _run(args)
     except SystemExit as exc:
         if isinstance(exc, UsageError):
@@ -67,6 +75,23 @@ def main(argv: list[str] | None = None) -> int:
         raise UsageError(message) from None
 
 
+def _with_plan(parser: argparse.ArgumentParser, argv: list[str], args: argparse.Namespace) -> argparse.Namespace:
+    """``args`` parsed again with ``--plan``'s flags before the user's (:func:`agent.plans.expand`)."""
+    from agent.plans import UnknownPlan, expand
+
+    if args.cmd == "reproduce":
+        case = args.case[-1]
+    else:
+        case = cases.case_of(resolve_env(args.env, args.case_study, args.local, args.default_env)).name
+    try:
+        expanded = expand(argv, args.cmd, case, args.plan)
+    except UnknownPlan as exc:
+        raise UsageError(f"deepbuilder {args.cmd}: {exc}") from None
+    again = parser.parse_args(expanded)
+    again.plan_argv = expanded
+    return again
+
+
 def _run(args: argparse.Namespace) -> int:
     if hasattr(args, "default_env"):  # the subcommands with an environment group (common.env_args)
         args.env_given = args.env is not None or args.local or getattr(args, "case_study", None) is not None
@@ -74,6 +99,8 @@ def _run(args: argparse.Namespace) -> int:
         args.env = resolve_env(args.env, getattr(args, "case_study", None), args.local, args.default_env)
         args.env_resolved = True
     configure_logging(args.log_level)
+    if getattr(args, "plan_argv", None):
+        log.info("--plan %s: deepbuilder %s", args.plan, " ".join(args.plan_argv))
     if args.cmd == "eval" and not args.random and args.model is None:
         raise SystemExit("expected a run folder or model.zip to evaluate (or --random)")
     from agent.errors import InvalidAction, WorkerFault

@@ -16,7 +16,10 @@ from agent.cli.common import (
     add_actor_relative,
     add_critic_relative,
     add_mean_reg,
+    add_plan,
+    add_replay_ratio,
     add_target_entropy,
+    check_replay_ratio,
     critic_relative,
     env_args,
     env_kwargs,
@@ -41,8 +44,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     if args.select_episodes < 0 or (args.lr is not None and not args.lr > 0):
         raise SystemExit(f"expected --select-episodes >= 0 and --lr > 0, got {args.select_episodes} and {args.lr}")
     utd = args.gradient_steps_per_action
-    if utd is not None and not 0 < utd <= 20:
-        raise SystemExit(f"expected --gradient-steps-per-action in (0, 20], got {utd}")
+    check_replay_ratio(utd)
     mean_reg = args.mean_reg or 0.0
     try:
         if mean_reg:  # a SAC term: the plan's other algorithms train without it
@@ -154,9 +156,8 @@ def add_parser(sub: Any) -> None:
                    "score (0: none)")
     r.add_argument("--lr", type=float, default=None, help="Adam learning rate of every network (default: the case's, "
                    "3e-4)")
-    r.add_argument("--gradient-steps-per-action", type=float, default=None, metavar="RATIO",
-                   help="SAC/TQC/CrossQ gradient steps per action, the replay ratio (default: the case's, 1; lower, "
-                   "e.g. 0.25, updates the critic less often on the same data)")
+    add_replay_ratio(r)
+    add_plan(r)
     r.add_argument("--best-constant", action="store_true",
                    help="add the best constant action as a baseline: the cross-entropy method over constant actions "
                    "on training seeds 0, 1 (4 rounds of 10), scored on the held-out seeds (the scripted oracle, "

@@ -16,7 +16,10 @@ from agent.cli.common import (
     add_actor_relative,
     add_critic_relative,
     add_mean_reg,
+    add_plan,
+    add_replay_ratio,
     add_target_entropy,
+    check_replay_ratio,
     critic_relative,
     env_args,
     env_kwargs,
@@ -55,7 +58,8 @@ def cmd_train(args: argparse.Namespace) -> int:
                 )
         for flag, name in (("lr", "learning_rate"), ("gamma", "gamma"), ("batch_size", "batch_size"), ("tau", "tau"),
                            ("mean_reg", "sac_mean_reg"), ("n_step", "n_step"),
-                           ("n_critics", "n_critics")):
+                           ("n_critics", "n_critics"),
+                           ("gradient_steps_per_action", "sac_gradient_steps_per_action")):
             given = getattr(args, flag)
             if given is not None and given != getattr(cfg, name):
                 raise SystemExit(f"expected --{flag.replace('_', '-')} {getattr(cfg, name)} (or none) to resume "
@@ -103,6 +107,7 @@ def cmd_train(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise UsageError(f"deepbuilder train: {exc}") from None
         check_buffer(args)
+        check_replay_ratio(args.gradient_steps_per_action)
         pairs = critic_relative(args, backend, algo, args.env, env_kwargs(args))
         actor_pairs = actor_relative(args, backend, algo, args.env, env_kwargs(args))
         sac_options(args, actor_pairs, backend, algo, goal_env="Goal" in str(args.env))
@@ -142,6 +147,7 @@ def cmd_train(args: argparse.Namespace) -> int:
             sac_critic_layer_norm=args.critic_layer_norm,
             n_step=args.n_step or 1,
             n_critics=args.n_critics or 2,
+            sac_gradient_steps_per_action=args.gradient_steps_per_action,
             device=args.device,
             progress_bar=not args.no_progress,
         )
@@ -311,6 +317,8 @@ def add_parser(sub: Any) -> None:
     t.add_argument("--ent-coef", default="auto", help="SAC/TQC/CrossQ entropy coefficient: auto (learned from 1.0; "
                    "the paper's), auto_0.1 (learned from 0.1) or a fixed number")
     add_target_entropy(t)
+    add_replay_ratio(t)
+    add_plan(t)
     add_mean_reg(t)
     add_critic_relative(t)
     add_actor_relative(t)
