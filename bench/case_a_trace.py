@@ -2,9 +2,10 @@
 
 For a run (``deepbuilder train`` / ``reproduce``, case A with the structure action and ``observe: heights+tip``; its
 latest checkpoint), plays on held-out seeds with the deterministic policy; at each drop one line: the tallest stack's
-blocks, the aim's distance from the tip (half fields), the clearance value, the stack after the drop (C: collided),
-and the critic's lower value of the policy's drop, of the same drop on the tip, and of the best of an x, y grid over
-the field (the policy's other values kept) with that point's distance from the tip. A policy that leaves a stack it
+blocks, the observed tip's x, y (the action's units, half fields from the centre), the aim's distance from the tip,
+the clearance value, the stack after the drop (C: collided), and the critic's lower value of the policy's drop, of
+the same drop on the tip, and of the best of an x, y grid over the field (the policy's other values kept) with that
+point's distance from the tip. A policy that leaves a stack it
 was building shows here as a jump in the distance; a critic that lures it as a grid maximum far from the tip.
 
     .venv/bin/python bench/case_a_trace.py RUN [--episodes 2] [--first-seed 100000] [--grid 21]
@@ -38,9 +39,9 @@ def trace(run: Path, episodes: int, first_seed: int, grid: int) -> list[str]:
     env = gym.make(cfg["env_id"], **cfg["env_kwargs"])
     max_drops = env.unwrapped.max_drops if isinstance(env.unwrapped, BlockStackingEnv) else 20
     lines = [f"# {' '.join(['bench/case_a_trace.py', str(run), '--episodes', str(episodes)])}", "",
-             "| seed | blocks | aim - tip | clearance | after | Q(policy) | Q(tip) | Q grid max | its distance "
-             "from the tip |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "| seed | blocks | tip x, y | aim - tip | clearance | after | Q(policy) | Q(tip) | Q grid max | its "
+             "distance from the tip |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     try:
         for seed in range(first_seed, first_seed + episodes):
             obs, _ = env.reset(seed=seed)
@@ -59,7 +60,8 @@ def trace(run: Path, episodes: int, first_seed: int, grid: int) -> list[str]:
                 obs, _, term, trunc, info = env.step(a)
                 done = term or trunc
                 after = f"{info['stack_blocks']}{' C' if info['collided'] else ''}"
-                lines.append(f"| {seed} | {blocks} | {np.hypot(*(a[:2] - tip)):.3f} | {a[2]:+.2f} | {after} | "
+                lines.append(f"| {seed} | {blocks} | {tip[0]:+.2f}, {tip[1]:+.2f} | {np.hypot(*(a[:2] - tip)):.3f} | "
+                             f"{a[2]:+.2f} | {after} | "
                              f"{q[0]:.2f} | {q[1]:.2f} | {q[2 + k]:.2f} | "
                              f"{np.hypot(gx[k] - tip[0], gy[k] - tip[1]):.2f} |")
     finally:
