@@ -51,7 +51,8 @@ STACK = Plan(
     "observed, the tall reward, success at 11 blocks, five layer-normalised critics given the drop relative to the tip",
     measured="5 seeds x 3000 plays: 11.0 [11.0, 11.0] blocks on every seed (best constant = oracle = 11; random 1.9); "
     "with stacks standing (--config '{\"initial_stacks\": [2, 3], \"initial_stack_blocks\": [3, 5]}' --play-length 6) "
-    "see bench/RESULTS.md",
+    "9.0 [8.1, 9.7] at 3000, at the oracle's 9.9 on every seed from play 500 to 1500 (best constant 5.8; 9.0 in the "
+    "anchored frame)",
     algo="sac", backend="sbx",
     flags=("--action", "structure", "--straight-down", "--observe", "heights+tip", "--reward", "tall",
            "--success-stack", "11", "--lr", "1e-4", "--gradient-steps-per-action", "0.25", "--ent-coef", "auto_0.01",
