@@ -5,8 +5,8 @@ latest checkpoint), plays on held-out seeds with the deterministic policy; at ea
 blocks, the observed tip's x, y (the action's units, half fields from the centre), the aim's distance from the tip,
 the clearance value, the stack after the drop (C: collided), and the critic's lower value of the policy's drop, of
 the same drop on the tip, and of the best of an x, y grid over the field (the policy's other values kept) with that
-point's distance from the tip. A policy that leaves a stack it
-was building shows here as a jump in the distance; a critic that lures it as a grid maximum far from the tip.
+point's distance from the tip. A policy that leaves a stack it was building shows here as a jump in the distance; a
+critic that lures it as a grid maximum far from the tip.
 
     .venv/bin/python bench/case_a_trace.py RUN [--episodes 2] [--first-seed 100000] [--grid 21]
 """

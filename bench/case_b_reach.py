@@ -54,7 +54,7 @@ def main() -> None:
                 for yaw in yaws:
                     rotation = rot("z", float(yaw)) @ DOWN @ rot("x", tilt)
                     z = top + args.step
-                    while z < cfg.pose_z_range[1] + 2.0:
+                    while z < cell.spec.plane_top_z:  # the cell's ceiling
                         tcp = np.eye(4)
                         tcp[:3, :3] = rotation
                         tcp[:3, 3] = [x, y, z]
